@@ -1,0 +1,77 @@
+"""The one result type every engine returns, and its standard-JSON form."""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+
+__all__ = ["KovacsResult", "to_json_value"]
+
+
+def to_json_value(x):
+    """Standard JSON: NaN and +-inf become null; arrays become lists."""
+    if isinstance(x, dict):
+        return {k: to_json_value(v) for k, v in x.items()}
+    if isinstance(x, (list, tuple)):
+        return [to_json_value(v) for v in x]
+    if isinstance(x, np.ndarray) or hasattr(x, "__array__") and not isinstance(x, (str, bytes)):
+        arr = np.asarray(x)
+        if arr.ndim == 0:
+            return to_json_value(arr.item())
+        return [to_json_value(v) for v in arr.tolist()]
+    if isinstance(x, (np.floating, float)):
+        x = float(x)
+        return x if math.isfinite(x) else None
+    if isinstance(x, (np.integer,)):
+        return int(x)
+    if isinstance(x, np.bool_):
+        return bool(x)
+    return x
+
+
+@dataclass
+class KovacsResult:
+    """The state after t_w on the output grid, from any engine.
+
+    **Fields:**
+
+    - `tau`: rescaled time (1.18) after t_w, in the final drive's scale.
+    - `beta_minus_1`: beta - 1 with beta = sqrt(T_s / T), Eq. (1.12).
+    - `a2`: excess kurtosis (1.5) on the grid.
+    - `A2_ini`: A2(t_w) = a2(t_w) / a2_s (None where a2_s = 0, i.e. alpha = alpha_c).
+    - `extremum`: {"tau", "beta_minus_1"} of the hump (plus errors for DSMC).
+    - `*_err`: standard errors (None for deterministic engines).
+    - `meta`: engine, parameters, the programme, which limits were used.
+    """
+
+    tau: np.ndarray
+    beta_minus_1: np.ndarray
+    a2: np.ndarray
+    A2_ini: float | None
+    extremum: dict
+    engine: str
+    beta_minus_1_err: np.ndarray | None = None
+    a2_err: np.ndarray | None = None
+    A2_ini_err: float | None = None
+    T: np.ndarray | None = None
+    meta: dict = field(default_factory=dict)
+
+    def to_dict(self) -> dict:
+        d = {
+            "tau": self.tau,
+            "beta_minus_1": self.beta_minus_1,
+            "a2": self.a2,
+            "A2_ini": self.A2_ini,
+            "extremum": self.extremum,
+            "engine": self.engine,
+        }
+        if self.beta_minus_1_err is not None:
+            d["beta_minus_1_err"] = self.beta_minus_1_err
+        if self.a2_err is not None:
+            d["a2_err"] = self.a2_err
+        if self.A2_ini_err is not None:
+            d["A2_ini_err"] = self.A2_ini_err
+        d.update(self.meta)
+        return to_json_value(d)
