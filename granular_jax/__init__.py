@@ -5,7 +5,14 @@ closed-form first-Sonine theory (`theory`), the Sonine ODEs integrated with
 diffrax (`sonine`), and ensemble DSMC (`granular_jax.dsmc`).
 """
 
-from . import theory as theory
+import jax as _jax
+
+# The humps are 1e-3 to 1e-4 of T and the long-time tails reach 1e-7: the Sonine
+# engine and float64 DSMC need double precision, so it is switched on here.
+# Arrays keep the dtype they are created with (DSMC defaults to float32).
+_jax.config.update("jax_enable_x64", True)
+
+from . import theory as theory  # noqa: E402
 from .programme import (
     Drive as Drive,
     Duration as Duration,

@@ -57,6 +57,12 @@ def zeta0(alpha, dim: int = 2):
     return (1 - a**2) * _solid_angle_factor(dim)
 
 
+def _one_minus_2a2(a):
+    # 1 - 2 alpha^2 factored so that it is exactly 0 at alpha = ALPHA_C in floating point.
+    r2 = math.sqrt(2.0)
+    return (1 - r2 * a) * (1 + r2 * a)
+
+
 def _a2s_denominator(a, d):
     return 73 + 56 * d - 24 * d * a - 105 * a + 30 * (1 - a) * a**2
 
@@ -64,14 +70,14 @@ def _a2s_denominator(a, d):
 def a2_steady(alpha, dim: int = 2):
     """Steady excess kurtosis of the white-noise-heated gas, Eq. (1.10)."""
     a = _f(alpha)
-    return 16 * (1 - a) * (1 - 2 * a**2) / _a2s_denominator(a, dim)
+    return 16 * (1 - a) * _one_minus_2a2(a) / _a2s_denominator(a, dim)
 
 
 def a2_hcs(alpha, dim: int = 2):
     """Excess kurtosis of the homogeneous cooling state, Eq. (eq:a2hcs)."""
     a = _f(alpha)
     den = 25 + 2 * a * (a - 1) + 24 * dim + a * (8 * dim - 57)
-    return 16 * (1 - a) * (1 - 2 * a**2) / den
+    return 16 * (1 - a) * _one_minus_2a2(a) / den
 
 
 def steady_temperature(xi, alpha, dim: int = 2):
@@ -103,7 +109,7 @@ def _B_explicit_den_reduced(a, d):
 def _B_gmt12_den_reduced(a, d):
     # Denominator of (1.15) divided by 16 (1 - alpha); a2_s carries (1 - alpha).
     extra = 85 + d * (62 - 30 * a) + 3 * a * (10 * a * (1 - a) - 39)
-    return _B_explicit_den_reduced(a, d) + (1 - 2 * a**2) * extra / _a2s_denominator(a, d)
+    return _B_explicit_den_reduced(a, d) + _one_minus_2a2(a) * extra / _a2s_denominator(a, d)
 
 
 def B_explicit(alpha, dim: int = 2):

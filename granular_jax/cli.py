@@ -1,0 +1,220 @@
+"""The command line: `granular-jax <command> ...` (also `python -m granular_jax`).
+
+Bad input becomes one line on stderr and exit status 2; a traceback means a bug.
+`--json` prints standard JSON (no NaN or Infinity: undefined values are null).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import sys
+
+__all__ = ["main", "build_parser"]
+
+
+class CLIError(ValueError):
+    pass
+
+
+class _Parser(argparse.ArgumentParser):
+    """argparse, but a usage error is one line on stderr and exit status 2."""
+
+    def error(self, message):
+        sys.stderr.write(f"{self.prog}: error: {message}\n")
+        sys.exit(2)
+
+
+def _float(name):
+    def parse(text):
+        try:
+            return float(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"{name} must be a number, got {text!r}") from None
+
+    return parse
+
+
+def _emit(obj, as_json, text_lines):
+    from .result import to_json_value
+
+    if as_json:
+        sys.stdout.write(json.dumps(to_json_value(obj), allow_nan=False) + "\n")
+    else:
+        sys.stdout.write("\n".join(text_lines(obj)) + "\n")
+
+
+# --- theory -------------------------------------------------------------------
+
+
+def _theory(args):
+    from . import theory
+    from .kovacs import check_alpha, check_dim
+
+    a = check_alpha(args.alpha)
+    d = check_dim(args.dim)
+    a2s, a2h = float(theory.a2_steady(a, d)), float(theory.a2_hcs(a, d))
+    B = float(theory.B_explicit(a, d)) if a < 1 else math.inf
+    s_star = float(theory.hump_extremum(a2h, a2s, B)[0]) if math.isfinite(B) else None
+    return {
+        "alpha": a,
+        "dim": d,
+        "a2_steady": a2s,
+        "a2_hcs": a2h,
+        "B": B,
+        "B_gmt12": float(theory.B_gmt12(a, d)) if a < 1 else math.inf,
+        "B_ratio": (a2h / (a2h - a2s)) if a2h != a2s else None,
+        "gamma": float(theory.gamma(B)) if math.isfinite(B) else 0.0,
+        "alpha_c": theory.ALPHA_C,
+        "zeta0": float(theory.zeta0(a, d)),
+        "a2_hcs_over_a2_steady": (a2h / a2s) if a2s != 0 else None,
+        "hump_tau_extremum": s_star,
+        "kurtosis_rate_zeta0_B": float(theory.kurtosis_rate(a, d)),
+    }
+
+
+def _theory_text(r):
+    def f(x):
+        return "undefined" if x is None or (isinstance(x, float) and not math.isfinite(x)) else f"{x:.6g}"
+
+    return [
+        f"first-Sonine theory, alpha = {r['alpha']}, d = {r['dim']}",
+        f"  a2_s   (1.10)     = {f(r['a2_steady'])}",
+        f"  a2_HCS (eq:a2hcs) = {f(r['a2_hcs'])}",
+        f"  B      (eq:B)     = {f(r['B'])}",
+        f"  B      (1.15)     = {f(r['B_gmt12'])}",
+        f"  gamma  (2.12)     = {f(r['gamma'])}",
+        f"  zeta0  (1.8)      = {f(r['zeta0'])}",
+        f"  alpha_c           = {f(r['alpha_c'])}",
+    ]
+
+
+# --- kovacs -------------------------------------------------------------------
+
+
+def _kovacs_programme(args):
+    from .programme import kovacs_programme
+
+    return kovacs_programme(
+        args.protocol,
+        args.temperature_ratio,
+        tau_w=args.tau_w,
+        temperature_change=args.temperature_change,
+        tau_max=args.tau_max,
+        n_outputs=args.outputs,
+    )
+
+
+def _kovacs(args):
+    from .kovacs import check_alpha, check_dim, run_programme
+
+    a = check_alpha(args.alpha)
+    d = check_dim(args.dim)
+    prog = _kovacs_programme(args)
+    results = []
+    if args.engine == "dsmc":
+        from .dsmc import commands as dsmc_commands
+
+        res = dsmc_commands.kovacs_from_args(prog, args)
+        results.append(res)
+        if args.plot:
+            # The Sonine curve beside the DSMC points, same programme.
+            results.append(run_programme(prog, alpha=a, dim=d, engine="sonine"))
+    else:
+        res = run_programme(prog, alpha=a, dim=d, engine=args.engine)
+        results.append(res)
+    if args.plot:
+        from .plots import save_hump_plot
+
+        save_hump_plot(results, args.plot)
+    out = res.to_dict()
+    if args.plot:
+        out["plot"] = args.plot
+    return out
+
+
+def _kovacs_text(r):
+    ex = r["extremum"]
+    lines = [
+        f"Kovacs {r['programme']['meta']['protocol']} programme, engine {r['engine']}, alpha = {r['alpha']}, d = {r['dim']}",
+        f"  A2(t_w) = {r['A2_ini']}" + (f" +- {r['A2_ini_err']}" if r.get("A2_ini_err") is not None else ""),
+    ]
+    if ex.get("tau") is not None:
+        err = f" +- {ex['beta_minus_1_err']:.2e}" if ex.get("beta_minus_1_err") is not None else ""
+        kind = "maximum" if ex["beta_minus_1"] > 0 else "minimum"
+        lines.append(f"  extremum of beta - 1: {ex['beta_minus_1']:.4e}{err} at tau - tau_w = {ex['tau']:.4f} ({kind} of beta)")
+    else:
+        lines.append("  no extremum (A2(t_w) = 1: no hump)")
+    if r.get("plot"):
+        lines.append(f"  plot written to {r['plot']}")
+    return lines
+
+
+def build_parser():
+    p = _Parser(prog="granular-jax", description="Memory effect in uniformly heated granular gases (Trizac & Prados 2014).")
+    sub = p.add_subparsers(dest="command", required=True, parser_class=_Parser)
+
+    t = sub.add_parser("theory", help="closed-form first-Sonine coefficients at one alpha")
+    t.add_argument("--alpha", type=_float("alpha"), required=True, help="restitution coefficient in [0, 1]")
+    t.add_argument("--dim", type=int, default=2, help="dimension, 2 or 3 (default 2)")
+    t.add_argument("--json", action="store_true", help="print standard JSON")
+    t.set_defaults(func=_theory, text=_theory_text)
+
+    k = sub.add_parser("kovacs", help="the Kovacs hump after a cooling or heating programme")
+    k.add_argument("--alpha", type=_float("alpha"), required=True, help="restitution coefficient in [0, 1]")
+    k.add_argument("--dim", type=int, default=2, help="dimension, 2 or 3 (default 2)")
+    k.add_argument("--protocol", choices=("cooling", "heating"), default="cooling")
+    k.add_argument(
+        "--temperature-ratio", type=_float("temperature-ratio"), default=0.0,
+        help="R = T_s(xi1)/T_s(xi0): [0, 1) cooling, (1, inf] heating; 'inf' accepted (default 0)",
+    )
+    w = k.add_mutually_exclusive_group()
+    w.add_argument("--tau-w", type=_float("tau-w"), default=None, help="window length in tau (1.18) of xi1 (0 < R < inf)")
+    w.add_argument("--temperature-change", type=_float("temperature-change"), default=None,
+                   help="F = T(t_w)/T_s(xi0), strictly between R and 1 (default 0.01 for cooling, 2 for heating)")
+    k.add_argument("--engine", choices=("theory", "sonine", "dsmc"), default="sonine")
+    k.add_argument("--tau-max", type=_float("tau-max"), default=5.0, help="output range after t_w in tau (default 5)")
+    k.add_argument("--outputs", type=int, default=201, help="number of output times (default 201)")
+    k.add_argument("--json", action="store_true", help="print standard JSON")
+    k.add_argument("--plot", metavar="FILE", default=None, help="write a plot of beta - 1 to FILE (png, pdf, svg)")
+    try:
+        from .dsmc import commands as dsmc_commands
+
+        dsmc_commands.add_dsmc_options(k)
+        dsmc_commands.register(sub)
+    except (ImportError, AttributeError):  # the DSMC engine is optional until it lands
+        pass
+    k.set_defaults(func=_kovacs, text=_kovacs_text)
+    return p
+
+
+def _default_window(args):
+    if getattr(args, "tau_w", "absent") is None and getattr(args, "temperature_change", "absent") is None:
+        args.temperature_change = 0.01 if args.protocol == "cooling" else 2.0
+
+
+def main(argv=None):
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    from .programme import ProgrammeError
+
+    try:
+        if args.command == "kovacs":
+            _default_window(args)
+            if args.outputs < 2:
+                raise CLIError(f"outputs must be >= 2, got {args.outputs}")
+        result = args.func(args)
+        _emit(result, getattr(args, "json", False), getattr(args, "text", lambda r: [json.dumps(r)]))
+    except (ProgrammeError, CLIError, ValueError) as e:
+        msg = str(e).strip().splitlines()[0] if str(e).strip() else type(e).__name__
+        sys.stderr.write(f"granular-jax {args.command}: error: {msg}\n")
+        return 2
+    except KeyboardInterrupt:
+        sys.stderr.write(f"granular-jax {args.command}: interrupted\n")
+        return 130
+    return 0
+
+
+if __name__ == "__main__":  # pragma: no cover
+    sys.exit(main())
