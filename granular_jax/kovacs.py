@@ -37,7 +37,7 @@ from .programme import (
     kovacs_programme,
 )
 from .result import KovacsResult
-from .sonine import SonineModel, Tolerances, rescaled_extremum, solve_physical, solve_rescaled
+from .sonine import SonineModel, Tolerances, rescaled_extremum, solve_physical, solve_rescaled, solve_to_temperature
 
 __all__ = [
     "run_programme",
@@ -51,6 +51,7 @@ __all__ = [
 ]
 
 SUPPORTED_DIMS = (2, 3)
+STIFF_B = 20.0
 
 
 def check_alpha(alpha) -> float:
@@ -84,17 +85,11 @@ def _stage_time(model, end: Duration, T_s, alpha):
     return 2 * end.tau / (float(model.zeta0) * math.sqrt(T_s))  # (1.18)
 
 
-def _crossing_horizon(model, T0, T_c, T_s, alpha):
-    """A time safely beyond the crossing (the event stops the solve before it)."""
-    z = max(float(model.zeta0), 1e-300)
-    if T_c < T0:  # cooling: Haff's law bounds the time to reach T_c from above
-        if T_s >= T_c:
-            raise ProgrammeError(f"temperature {T_c} is never crossed while cooling towards T_s = {T_s}")
-        return 40.0 * (2 / z) * (1 / math.sqrt(T_c) - 1 / math.sqrt(T0)) + 40.0 * (2 / (z * math.sqrt(T_c)))
-    if T_s <= T_c:
+def _check_crossable(T0, T_c, T_s):
+    if T_c < T0 and T_s >= T_c:
+        raise ProgrammeError(f"temperature {T_c} is never crossed while cooling towards T_s = {T_s}")
+    if T_c > T0 and T_s <= T_c:
         raise ProgrammeError(f"temperature {T_c} is never crossed while heating towards T_s = {T_s}")
-    xi2 = float(_xi2(model, T_s))
-    return 40.0 * (T_c - T0) / max(xi2 - z * T_c**1.5 * 1.1, 1e-300) + 40.0 * 2 / (z * math.sqrt(T_s))
 
 
 def _initial_state(initial, model):
@@ -134,7 +129,14 @@ def run_programme(
     if engine not in ("sonine", "theory"):
         raise ProgrammeError(f"engine must be 'theory' or 'sonine' here, got {engine!r}")
     model = SonineModel.from_alpha(alpha, dim, B=B, a2_s=a2_s, dtype=dtype)
-    tol = Tolerances.for_dtype(dtype)
+    # B > 20 (alpha > ~0.97): a2 relaxes 20x faster than T moves; use the implicit solver.
+    stiff = bool(float(model.B) > STIFF_B)
+    if stiff and jnp.dtype(dtype) == jnp.float32:
+        raise ProgrammeError(
+            f"dtype float32 cannot resolve the Sonine dynamics at alpha = {alpha} (B = {float(model.B):.3g} > {STIFF_B:g}: "
+            "stiff, and the hump is below float32 resolution); use dtype float64"
+        )
+    tol = Tolerances.for_dtype(dtype, stiff=stiff)
     T, a2 = _initial_state(programme.initial, model)
     *windows, final = programme.stages
     t_w = 0.0
@@ -153,13 +155,11 @@ def run_programme(
             t_w += t1
         elif isinstance(stage.end, TemperatureCrossing):
             T_c = stage.end.T
-            horizon = _crossing_horizon(model, T, T_c, T_s, alpha)
-            t_end, y, _, crossed = solve_physical(
-                model, jnp.asarray(xi2, dtype), y0, jnp.asarray(horizon, dtype), T_cross=jnp.asarray(T_c, dtype), tol=tol
-            )
-            if not bool(crossed):
-                raise ProgrammeError(f"T never crossed {T_c} within the stage (it reached {float(y[0]):.6g})")
-            T, a2 = T_c, float(y[1])
+            _check_crossable(T, T_c, T_s)
+            t_end, a2_end, ok = solve_to_temperature(model, jnp.asarray(xi2, dtype), y0, jnp.asarray(T_c, dtype), tol=tol)
+            if not bool(ok):
+                raise ProgrammeError(f"T does not reach {T_c} monotonically under this drive (T_s = {T_s}); choose a crossing farther from T_s")
+            T, a2 = T_c, float(a2_end)
             t_w += float(t_end)
         if isinstance(stage.action, RescaleTo):
             T = stage.action.T

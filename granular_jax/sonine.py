@@ -30,6 +30,7 @@ __all__ = [
     "rescaled_rhs",
     "solve_physical",
     "solve_rescaled",
+    "solve_to_temperature",
     "rescaled_extremum",
     "Tolerances",
 ]
@@ -62,15 +63,24 @@ class SonineModel(eqx.Module):
 
 
 class Tolerances(eqx.Module):
+    """Step-size control. `stiff` picks the implicit Kvaerno5 instead of Tsit5:
+    needed near alpha = 1, where a2 relaxes at rate ~ zeta0 B while T moves at
+    rate ~ zeta0, and B ~ 1/(1 - alpha)."""
+
     rtol: float = eqx.field(static=True, default=1e-10)
     atol: float = eqx.field(static=True, default=1e-14)
     max_steps: int = eqx.field(static=True, default=16384)
+    root_rtol: float = eqx.field(static=True, default=1e-12)
+    stiff: bool = eqx.field(static=True, default=False)
 
     @staticmethod
-    def for_dtype(dtype):
+    def for_dtype(dtype, stiff=False):
         if jnp.dtype(dtype) == jnp.float32:
-            return Tolerances(rtol=1e-6, atol=1e-9)
-        return Tolerances()
+            return Tolerances(rtol=1e-6, atol=1e-9, root_rtol=1e-5, stiff=stiff)
+        return Tolerances(stiff=stiff)
+
+    def solver(self):
+        return diffrax.Kvaerno5() if self.stiff else diffrax.Tsit5()
 
 
 def physical_rhs(t, y, args):
@@ -102,6 +112,12 @@ def _controller(tol):
     return diffrax.PIDController(rtol=tol.rtol, atol=tol.atol)
 
 
+def _event_value(v):
+    # diffrax pads untriggered events with a Python 0.0 inside a lax.cond; under
+    # x64 that is float64, so a float32 event value would not type-match.
+    return v.astype(jnp.result_type(float))
+
+
 def _rescaled_dt0(y0):
     # The rates of (1.17) grow like beta^2 for beta >> 1 and like 1/beta for
     # beta << 1 (the R -> inf and R -> 0 windows): start below both, or the
@@ -122,15 +138,15 @@ def solve_physical(model, xi2, y0, t1, *, ts=None, T_cross=None, tol=Tolerances(
     event = None
     if T_cross is not None:
         event = diffrax.Event(
-            lambda t, y, args, **kw: y[0] - T_cross,
-            root_finder=optx.Newton(rtol=1e-12, atol=1e-14 * jnp.abs(T_cross)),
+            lambda t, y, args, **kw: _event_value(y[0] - jnp.asarray(T_cross, y.dtype)),
+            root_finder=optx.Newton(rtol=tol.root_rtol, atol=tol.root_rtol * jnp.abs(T_cross)),
         )
     saveat = diffrax.SaveAt(t1=True) if ts is None else diffrax.SaveAt(ts=ts, t1=True)
     sol = diffrax.diffeqsolve(
         term,
-        diffrax.Tsit5(),
-        0.0,
-        t1,
+        tol.solver(),
+        jnp.zeros((), y0.dtype),
+        jnp.asarray(t1, y0.dtype),
         None,
         y0,
         args=(model, xi2),
@@ -144,13 +160,53 @@ def solve_physical(model, xi2, y0, t1, *, ts=None, T_cross=None, tol=Tolerances(
     return sol.ts[-1], sol.ys[-1], (None if ts is None else sol.ys[:-1]), crossed
 
 
+def _log_temperature_rhs(x, y, args):
+    # (t, a2) as functions of x = ln T: dt/dx = T / (dT/dt), da2/dx = T (da2/dt) / (dT/dt).
+    t, a2 = y
+    T = jnp.exp(x)
+    dT, da2 = physical_rhs(t, jnp.stack([T, a2]), args)
+    return jnp.stack([T / dT, T * da2 / dT])
+
+
+@eqx.filter_jit
+def solve_to_temperature(model, xi2, y0, T_cross, *, tol=Tolerances()):
+    """Integrate (1.7) + (1.14) under constant xi^2 until T = `T_cross` exactly.
+
+    ln T is the independent variable (T moves monotonically within a window at
+    fixed drive), so the end point needs no root find and t_w comes out as a
+    state: robust from alpha = 0 to alpha -> 1 in float32 and float64, and
+    differentiable. Returns (t_w, a2(t_w), ok): ok is False if dT/dt changed
+    sign before T_cross (T never crosses it).
+    """
+    y0 = jnp.asarray(y0)
+    x0, x1 = jnp.log(y0[0]), jnp.log(jnp.asarray(T_cross, y0.dtype))
+    sol = diffrax.diffeqsolve(
+        diffrax.ODETerm(_log_temperature_rhs),
+        tol.solver(),
+        x0,
+        x1,
+        None,
+        jnp.stack([jnp.zeros((), y0.dtype), y0[1]]),
+        args=(model, xi2),
+        saveat=diffrax.SaveAt(t1=True),
+        stepsize_controller=_controller(tol),
+        max_steps=tol.max_steps,
+        throw=False,
+    )
+    t_w, a2 = sol.ys[-1, 0], sol.ys[-1, 1]
+    ok = (sol.result == diffrax.RESULTS.successful) & jnp.isfinite(t_w) & (t_w >= 0) & jnp.isfinite(a2)
+    return t_w, a2, ok
+
+
 @eqx.filter_jit
 def solve_rescaled(model, y0, ts, *, tol=Tolerances()):
     """Integrate (beta - 1, a2 - a2_s) of (1.17) from tau = 0 to ts[-1]; returns ys at ts."""
+    y0 = jnp.asarray(y0)
+    ts = jnp.asarray(ts, y0.dtype)
     sol = diffrax.diffeqsolve(
         diffrax.ODETerm(rescaled_rhs),
-        diffrax.Tsit5(),
-        0.0,
+        tol.solver(),
+        jnp.zeros((), y0.dtype),
         ts[-1],
         _rescaled_dt0(jnp.asarray(y0)),
         jnp.asarray(y0),
@@ -171,15 +227,16 @@ def rescaled_extremum(model, y0, tau_max, *, component: int = 0, tol=Tolerances(
     model's coefficients. Returns (tau*, y_component(tau*), found): for
     component 0, beta(tau*) - 1 (the hump); for 1, a2 - a2_s.
     """
+    y0 = jnp.asarray(y0)
     event = diffrax.Event(
-        lambda t, y, args, **kw: rescaled_rhs(t, y, args)[component],
-        root_finder=optx.Newton(rtol=1e-12, atol=1e-14),
+        lambda t, y, args, **kw: _event_value(rescaled_rhs(t, y, args)[component]),
+        root_finder=optx.Newton(rtol=tol.root_rtol, atol=tol.root_rtol),
     )
     sol = diffrax.diffeqsolve(
         diffrax.ODETerm(rescaled_rhs),
-        diffrax.Tsit5(),
-        0.0,
-        tau_max,
+        tol.solver(),
+        jnp.zeros((), y0.dtype),
+        jnp.asarray(tau_max, y0.dtype),
         _rescaled_dt0(jnp.asarray(y0)),
         jnp.asarray(y0),
         args=model,
