@@ -67,8 +67,10 @@ class Tolerances(eqx.Module):
     needed near alpha = 1, where a2 relaxes at rate ~ zeta0 B while T moves at
     rate ~ zeta0, and B ~ 1/(1 - alpha)."""
 
+    # The states are deviations (beta - 1, a2 - a2_s) or O(1) (T, a2): a tiny atol
+    # keeps the step control relative down the e^{-3 tau} tails (Fig. 10).
     rtol: float = eqx.field(static=True, default=1e-10)
-    atol: float = eqx.field(static=True, default=1e-14)
+    atol: float = eqx.field(static=True, default=1e-20)
     max_steps: int = eqx.field(static=True, default=16384)
     root_rtol: float = eqx.field(static=True, default=1e-12)
     stiff: bool = eqx.field(static=True, default=False)
@@ -77,7 +79,8 @@ class Tolerances(eqx.Module):
     def for_dtype(dtype, stiff=False):
         if jnp.dtype(dtype) == jnp.float32:
             return Tolerances(rtol=1e-6, atol=1e-9, root_rtol=1e-5, stiff=stiff)
-        return Tolerances(stiff=stiff)
+        # Kvaerno5's implicit stages converge against atol: keep it reachable.
+        return Tolerances(atol=1e-14, stiff=True) if stiff else Tolerances()
 
     def solver(self):
         return diffrax.Kvaerno5() if self.stiff else diffrax.Tsit5()
@@ -199,8 +202,12 @@ def solve_to_temperature(model, xi2, y0, T_cross, *, tol=Tolerances()):
 
 
 @eqx.filter_jit
-def solve_rescaled(model, y0, ts, *, tol=Tolerances()):
-    """Integrate (beta - 1, a2 - a2_s) of (1.17) from tau = 0 to ts[-1]; returns ys at ts."""
+def solve_rescaled(model, y0, ts, *, tol=Tolerances(), forward_mode: bool = False):
+    """Integrate (beta - 1, a2 - a2_s) of (1.17) from tau = 0 to ts[-1]; returns ys at ts.
+
+    `forward_mode=True` differentiates by JVP (diffrax.ForwardMode): cheaper for
+    Jacobians with few parameters and many outputs, as in the fit of B.
+    """
     y0 = jnp.asarray(y0)
     ts = jnp.asarray(ts, y0.dtype)
     sol = diffrax.diffeqsolve(
@@ -214,6 +221,7 @@ def solve_rescaled(model, y0, ts, *, tol=Tolerances()):
         saveat=diffrax.SaveAt(ts=ts),
         stepsize_controller=_controller(tol),
         max_steps=tol.max_steps,
+        adjoint=diffrax.ForwardMode() if forward_mode else diffrax.RecursiveCheckpointAdjoint(),
     )
     return sol.ys
 

@@ -1,0 +1,273 @@
+"""Fitting the kurtosis relaxation rate B (and a2_s) to a measured a2(tau) decay.
+
+The model is the Sonine pair (1.17) from beta(t_w) = 1, a2(t_w) = a2_ini,
+integrated with diffrax; residuals are weighted by the standard errors of the
+curve, and optimistix's Levenberg-Marquardt minimises them with Jacobians from
+autodiff through the ODE solve. The points of one curve come from the same
+realisations and are correlated, so:
+
+- with per-realisation data the primary error bar is a bootstrap over
+  realisations (each resample is refitted); the Jacobian error is also given,
+  propagated with the full covariance of the curve (sandwich form);
+- with a curve alone (tau, a2, a2_err) only the Jacobian error under the
+  independent-points assumption is available, and it says so.
+
+The exponential (2.8b), a2 - a2_s = (a2_ini - a2_s) e^{-4 B tau}, is fitted as
+a cross-check.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import equinox as eqx
+import jax
+import jax.numpy as jnp
+import numpy as np
+import optimistix as optx
+
+from . import theory
+from .sonine import SonineModel, Tolerances, solve_rescaled
+
+__all__ = ["BFit", "fit_B", "default_window", "model_a2", "fit_exponential", "loss"]
+
+
+def default_window(B_guess: float) -> tuple[float, float]:
+    """[0, 3/(4B)]: three e-folds of the decay (2.8b).
+
+    Beyond it |a2 - a2_s| has fallen below 5% of its start and the points
+    carry noise and the slow e^{-3 tau} tail of (2.17), not B.
+    """
+    return 0.0, 3.0 / (4.0 * B_guess)
+
+
+FIT_TOL = Tolerances(rtol=1e-9, atol=1e-13)
+
+
+def model_a2(params, tau, a2_ini, *, fit_a2_ini=False, tol=FIT_TOL, forward_mode=False):
+    """a2(tau) of (1.17) for params = (B, a2_s[, a2_ini]) from beta = 1 at tau = 0."""
+    B, a2s = params[0], params[1]
+    a0 = params[2] if fit_a2_ini else a2_ini
+    m = SonineModel(zeta0=jnp.ones_like(B), a2_s=a2s, B=B, zeta0_B=B)  # zeta0 is unused by (1.17)
+    ys = solve_rescaled(m, jnp.stack([jnp.zeros_like(B), a0 - a2s]), tau, tol=tol, forward_mode=forward_mode)
+    return a2s + ys[:, 1]
+
+
+def _residuals(params, args):
+    tau, a2, err, a2_ini, fit_a2_ini = args
+    return (model_a2(params, tau, a2_ini, fit_a2_ini=fit_a2_ini, forward_mode=True) - a2) / err
+
+
+def loss(params, tau, a2, a2_err, a2_ini, fit_a2_ini=False):
+    """Half the weighted sum of squares: what the fit minimises (for gradient checks)."""
+    r = (model_a2(params, tau, a2_ini, fit_a2_ini=fit_a2_ini) - a2) / a2_err
+    return 0.5 * jnp.sum(r**2)
+
+
+def _solve_one(params0, tau, a2, err, a2_ini, fit_a2_ini: bool):
+    solver = optx.LevenbergMarquardt(rtol=1e-10, atol=1e-12)
+    sol = optx.least_squares(
+        _residuals, solver, params0, args=(tau, a2, err, a2_ini, fit_a2_ini), max_steps=256, throw=False,
+        # Jacobians by JVP (diffrax.ForwardMode): 2-3 parameters, tens of points.
+    )
+    return sol.value, sol.result == optx.RESULTS.successful
+
+
+_solve = eqx.filter_jit(_solve_one)
+
+
+@eqx.filter_jit
+def _solve_batch(params0, tau, a2, err, a2_ini, fit_a2_ini: bool):
+    # One compiled solve for all bootstrap resamples.
+    return jax.vmap(lambda p, c, e, a: _solve_one(p, tau, c, e, a, fit_a2_ini))(params0, a2, err, a2_ini)
+
+
+@dataclass
+class BFit:
+    """Result of `fit_B`. `B_err` is the bootstrap error where per-realisation data were given."""
+
+    B: float
+    B_err: float
+    a2_steady_fit: float
+    a2_steady_fit_err: float
+    chi2_dof: float
+    window: tuple[float, float]
+    A2_ini_fit: float | None = None
+    B_err_jacobian: float | None = None
+    error_method: str = "jacobian (independent points)"
+    B_exponential: float | None = None
+    B_exponential_err: float | None = None
+    n_points: int = 0
+    meta: dict = field(default_factory=dict)
+
+    def to_dict(self):
+        from .result import to_json_value
+
+        return to_json_value(
+            {
+                "B": self.B,
+                "B_err": self.B_err,
+                "a2_steady_fit": self.a2_steady_fit,
+                "a2_steady_fit_err": self.a2_steady_fit_err,
+                "chi2_dof": self.chi2_dof,
+                "window": list(self.window),
+                "A2_ini_fit": self.A2_ini_fit,
+                "B_err_jacobian": self.B_err_jacobian,
+                "error_method": self.error_method,
+                "B_exponential": self.B_exponential,
+                "B_exponential_err": self.B_exponential_err,
+                "n_points": self.n_points,
+                **self.meta,
+            }
+        )
+
+
+def fit_exponential(tau, a2, a2_err, a2_s, a2_ini):
+    """Cross-check (2.8b): weighted linear fit of ln((a2 - a2_s)/(a2_ini - a2_s)) = -4 B tau.
+
+    Uses the points where a2 - a2_s exceeds 3 standard errors. Returns (B, err).
+    """
+    d = (np.asarray(a2) - a2_s) / (a2_ini - a2_s)
+    e = np.asarray(a2_err) / abs(a2_ini - a2_s)
+    ok = (d > 3 * e) & (np.asarray(tau) > 0)
+    if ok.sum() < 3:
+        return None, None
+    x, y, w = np.asarray(tau)[ok], np.log(d[ok]), (d[ok] / e[ok]) ** 2
+    A = np.stack([x, np.ones_like(x)], 1)
+    cov = np.linalg.inv(A.T @ (A * w[:, None]))
+    slope = cov @ (A.T @ (w * y))
+    return float(-slope[0] / 4), float(math.sqrt(cov[0, 0]) / 4)
+
+
+def _jacobian_errors(params, tau, a2, err, a2_ini, fit_a2_ini, curve_cov=None):
+    J = jax.jacfwd(lambda p: _residuals(p, (tau, a2, err, a2_ini, fit_a2_ini)))(params)
+    J = np.asarray(J)
+    H_inv = np.linalg.pinv(J.T @ J)
+    if curve_cov is None:
+        return np.sqrt(np.diag(H_inv))
+    # Sandwich: residual covariance is D^-1 C D^-1 with D = diag(err).
+    e = np.asarray(err)
+    Cr = curve_cov / np.outer(e, e)  # points outside the window have err = inf: weight 0
+    cov = H_inv @ J.T @ Cr @ J @ H_inv
+    return np.sqrt(np.diag(cov))
+
+
+def fit_B(
+    tau,
+    a2=None,
+    a2_err=None,
+    *,
+    per_realisation=None,
+    alpha=None,
+    dim: int = 2,
+    window=None,
+    fit_a2_ini: bool = False,
+    n_bootstrap: int = 200,
+    seed: int = 0,
+) -> BFit:
+    """Fit B and a2_s to an a2(tau) decay after t_w.
+
+    **Arguments:**
+
+    - `tau`: times after t_w in the final drive's scale (1.18), increasing, tau[0] = 0.
+    - `a2`, `a2_err`: the mean curve and its standard errors; or
+    - `per_realisation`: array (realisations, len(tau)) of per-realisation a2;
+      the mean and errors are taken from it and the error bar is a bootstrap.
+    - `alpha`, `dim`: only for the starting guess ((eq:B), (1.10)) and the default window.
+    - `window`: (tau_lo, tau_hi) of the points fitted; default `default_window`.
+    - `fit_a2_ini`: also fit a2(t_w) (default: the measured a2 at tau = 0).
+    - `n_bootstrap`, `seed`: resamples of the realisations for the error bar.
+    """
+    tau = np.asarray(tau, float)
+    if tau.ndim != 1 or len(tau) < 4 or np.any(np.diff(tau) <= 0):
+        raise ValueError("tau must be a strictly increasing 1-d array of at least 4 times")
+    if tau[0] != 0.0:
+        raise ValueError("tau must start at 0 (t_w), where beta = 1 and a2 = a2_ini")
+    R = None
+    if per_realisation is not None:
+        R = np.asarray(per_realisation, float)
+        if R.ndim != 2 or R.shape[1] != len(tau) or R.shape[0] < 4:
+            raise ValueError("per_realisation must have shape (realisations >= 4, len(tau))")
+        a2 = R.mean(0)
+        a2_err = R.std(0, ddof=1) / math.sqrt(R.shape[0])
+    if a2 is None or a2_err is None:
+        raise ValueError("give a2 and a2_err, or per_realisation")
+    a2, a2_err = np.asarray(a2, float), np.asarray(a2_err, float)
+    if a2.shape != tau.shape or a2_err.shape != tau.shape or np.any(~(a2_err > 0)):
+        raise ValueError("a2 and a2_err must match tau in shape, with a2_err > 0")
+
+    B0 = float(theory.B_explicit(alpha, dim)) if alpha is not None else 2.0
+    a2s0 = float(theory.a2_steady(alpha, dim)) if alpha is not None else float(a2[-1])
+    if window is None:
+        window = default_window(B0)
+    lo, hi = float(window[0]), float(window[1])
+    sel = (tau >= lo) & (tau <= hi)
+    if sel.sum() < 4:
+        raise ValueError(f"window {window} holds fewer than 4 points")
+    # The ODE starts at tau = 0: integrate over the whole prefix, fit the window's points.
+    n_hi = int(np.nonzero(sel)[0][-1]) + 1
+    tau_j = jnp.asarray(tau[:n_hi])
+    w = sel[:n_hi]
+    a2_ini = float(a2[0])
+
+    def make_args(curve, err):
+        # Points outside the window get infinite error: zero weight, same shapes (one compile).
+        e = np.where(w, err[:n_hi], np.inf)
+        return jnp.asarray(curve[:n_hi]), jnp.asarray(e)
+
+    p0 = [B0, a2s0] + ([a2_ini] if fit_a2_ini else [])
+    p0 = jnp.asarray(p0)
+
+    c, e = make_args(a2, a2_err)
+    params, ok = _solve(p0, tau_j, c, e, a2_ini, fit_a2_ini)
+    if not bool(ok):
+        raise ValueError("the fit of B did not converge; try a wider window or more data")
+    params = np.asarray(params)
+    res = np.asarray(_residuals(jnp.asarray(params), (tau_j, c, e, a2_ini, fit_a2_ini)))
+    n_pts = int(w.sum())
+    chi2_dof = float(np.sum(res[w] ** 2) / max(n_pts - len(p0), 1))
+
+    curve_cov = None
+    if R is not None:
+        Rw = R[:, :n_hi]
+        curve_cov = np.cov(Rw, rowvar=False) / R.shape[0]
+        curve_cov = np.where(np.outer(w, w), curve_cov, 0.0)
+    jac_err = _jacobian_errors(jnp.asarray(params), tau_j, c, e, a2_ini, fit_a2_ini, curve_cov)
+
+    B_err, a2s_err, method = float(jac_err[0]), float(jac_err[1]), "jacobian (independent points)"
+    if R is not None:
+        method = "jacobian (full covariance)"
+    if R is not None and n_bootstrap > 0:
+        rng = np.random.default_rng(seed)
+        M = R.shape[0]
+        idx = rng.integers(0, M, (n_bootstrap, M))
+        Rb = R[idx]  # (n_bootstrap, M, n_tau)
+        mb = Rb.mean(1)
+        eb = Rb.std(1, ddof=1) / math.sqrt(M)
+        cb = jnp.asarray(mb[:, :n_hi])
+        ebj = jnp.asarray(np.where(w, eb[:, :n_hi], np.inf))
+        pb = jnp.tile(p0, (n_bootstrap, 1))
+        if fit_a2_ini:
+            pb = pb.at[:, 2].set(jnp.asarray(mb[:, 0]))
+        vb, okb = _solve_batch(pb, tau_j, cb, ebj, jnp.asarray(mb[:, 0]), fit_a2_ini)
+        boots = np.asarray(vb)[np.asarray(okb)]
+        if len(boots) >= 10:
+            B_err, a2s_err = float(boots[:, 0].std(ddof=1)), float(boots[:, 1].std(ddof=1))
+            method = f"bootstrap over realisations ({len(boots)} resamples)"
+
+    Bx, Bx_err = fit_exponential(tau[sel], a2[sel], a2_err[sel], float(params[1]), a2_ini)
+    return BFit(
+        B=float(params[0]),
+        B_err=B_err,
+        a2_steady_fit=float(params[1]),
+        a2_steady_fit_err=a2s_err,
+        chi2_dof=chi2_dof,
+        window=(lo, hi),
+        A2_ini_fit=(float(params[2]) / float(params[1])) if fit_a2_ini else None,
+        B_err_jacobian=float(jac_err[0]),
+        error_method=method,
+        B_exponential=Bx,
+        B_exponential_err=Bx_err,
+        n_points=n_pts,
+    )

@@ -1,0 +1,83 @@
+"""Fitting B: recovery from synthetic ODE data with correlated noise, and the gradient of the loss."""
+
+import math
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+from granular_jax import fit
+
+TAU = np.linspace(0, 1.0, 41)
+B_TRUE, A2S_TRUE, A2_INI = 1.92, 0.066, 0.152
+
+
+def synthetic(seed, M=200, sigma=0.03, rho=0.9):
+    """ODE curve plus per-realisation AR(1) noise along tau (correlation rho between neighbours)."""
+    true = np.asarray(fit.model_a2(jnp.array([B_TRUE, A2S_TRUE]), jnp.asarray(TAU), A2_INI))
+    rng = np.random.default_rng(seed)
+    z = np.zeros((M, len(TAU)))
+    z[:, 0] = rng.normal(size=M)
+    for i in range(1, len(TAU)):
+        z[:, i] = rho * z[:, i - 1] + math.sqrt(1 - rho**2) * rng.normal(size=M)
+    # a2_ini is measured too: the first point carries its noise (as in DSMC).
+    return true + sigma * z
+
+
+def _fits(seeds):
+    return [fit.fit_B(TAU, per_realisation=synthetic(s), alpha=0.3, window=(0.0, 0.5), n_bootstrap=60, seed=s) for s in seeds]
+
+
+def test_recovers_B_within_3_sigma_and_bootstrap_covers_scatter():
+    fits = _fits(range(5))
+    pulls = [(f.B - B_TRUE) / f.B_err for f in fits]
+    assert all(abs(p) < 3 for p in pulls), pulls
+    assert all("bootstrap" in f.error_method for f in fits)
+    # The bootstrap error must describe the seed-to-seed scatter: with 5 seeds the sample std
+    # of B has a relative uncertainty of ~1/sqrt(2*4) = 35%, so allow a factor 2 either way.
+    scatter = np.std([f.B for f in fits], ddof=1)
+    mean_err = np.mean([f.B_err for f in fits])
+    assert 0.5 < scatter / mean_err < 2.0, (scatter, mean_err)
+    # a2_s too
+    assert all(abs(f.a2_steady_fit - A2S_TRUE) < 3 * f.a2_steady_fit_err for f in fits)
+
+
+@pytest.mark.slow
+def test_recovers_B_over_many_seeds():
+    fits = _fits(range(40))
+    pulls = np.array([(f.B - B_TRUE) / f.B_err for f in fits])
+    # Gaussian pulls: |pull| < 2 for ~95%; allow 4 of 40 outside (binomial tail ~10%).
+    assert np.sum(np.abs(pulls) > 2) <= 5
+    assert abs(np.mean(pulls)) < 3 / math.sqrt(40) + 0.2
+
+
+def test_noise_free_curve_is_recovered_exactly():
+    true = np.asarray(fit.model_a2(jnp.array([B_TRUE, A2S_TRUE]), jnp.asarray(TAU), A2_INI))
+    f = fit.fit_B(TAU, true, np.full_like(TAU, 1e-4), alpha=0.3, window=(0.0, 0.5))
+    assert f.B == pytest.approx(B_TRUE, rel=1e-6)
+    assert f.a2_steady_fit == pytest.approx(A2S_TRUE, rel=1e-6)
+    # the exponential cross-check (2.8b) agrees to first order in a2_s
+    assert f.B_exponential == pytest.approx(B_TRUE, rel=0.05)
+
+
+def test_grad_of_loss_matches_float64_finite_difference():
+    R = synthetic(0)
+    a2, err = R.mean(0), R.std(0, ddof=1) / math.sqrt(R.shape[0])
+    args = (jnp.asarray(TAU), jnp.asarray(a2), jnp.asarray(err), float(a2[0]))
+    p = jnp.array([1.8, 0.07])
+    g = np.asarray(jax.grad(lambda q: fit.loss(q, *args))(p))
+    for i in range(2):
+        h = 1e-6 * float(p[i])
+        e = jnp.zeros(2).at[i].set(h)
+        fd = (float(fit.loss(p + e, *args)) - float(fit.loss(p - e, *args))) / (2 * h)
+        assert g[i] == pytest.approx(fd, rel=1e-5)
+
+
+def test_bad_input():
+    with pytest.raises(ValueError, match="tau must start at 0"):
+        fit.fit_B(TAU + 0.1, np.ones_like(TAU), np.ones_like(TAU))
+    with pytest.raises(ValueError, match="a2_err > 0"):
+        fit.fit_B(TAU, np.ones_like(TAU), np.zeros_like(TAU))
+    with pytest.raises(ValueError, match="fewer than 4 points"):
+        fit.fit_B(TAU, np.ones_like(TAU), np.ones_like(TAU), window=(0.9, 0.95))
