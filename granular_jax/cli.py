@@ -151,6 +151,46 @@ def _kovacs_text(r):
     return lines
 
 
+# --- sweep ----------------------------------------------------------------------
+
+
+def _sweep(args):
+    from .sweep import SweepSpec, run_sweep
+
+    spec = SweepSpec(
+        engine=args.engine,
+        alphas=tuple(args.alpha),
+        protocol=args.protocol,
+        temperature_ratios=tuple(args.temperature_ratio),
+        tau_ws=tuple(args.tau_w) if args.tau_w else None,
+        temperature_changes=(tuple(args.temperature_change) if args.temperature_change else (None if args.tau_w else ((0.01,) if args.protocol == "cooling" else (2.0,)))),
+        particles=tuple(args.particles),
+        realisations=tuple(args.realisations),
+        dim=args.dim,
+        tau_max=args.tau_max,
+        outputs=args.outputs,
+        seed=args.seed,
+        dtype=args.dtype,
+    )
+    ds = run_sweep(spec, args.out, scheduler="dask" if args.dask else "serial",
+                   dask_address=None if args.dask in (None, "local") else args.dask, n_workers=args.workers)
+    ok = int((ds["status"] == "ok").sum())
+    return {
+        "out": args.out,
+        "file": f"{args.out}/sweep.nc",
+        "points": int(ds.sizes["point"]),
+        "ok": ok,
+        "failed": int(ds.sizes["point"]) - ok,
+        "errors": [str(e) for e in ds["error"].values if str(e)],
+    }
+
+
+def _sweep_text(r):
+    lines = [f"sweep: {r['ok']} of {r['points']} points ok, results in {r['file']}"]
+    lines += [f"  failed: {e}" for e in r["errors"]]
+    return lines
+
+
 def build_parser():
     p = _Parser(prog="granular-jax", description="Memory effect in uniformly heated granular gases (Trizac & Prados 2014).")
     sub = p.add_subparsers(dest="command", required=True, parser_class=_Parser)
@@ -186,6 +226,28 @@ def build_parser():
     except (ImportError, AttributeError):  # the DSMC engine is optional until it lands
         pass
     k.set_defaults(func=_kovacs, text=_kovacs_text)
+
+    sw = sub.add_parser("sweep", help="a resumable grid of Kovacs runs, saved as netCDF")
+    sw.add_argument("--engine", choices=("theory", "sonine", "dsmc"), default="sonine")
+    sw.add_argument("--alpha", type=_float("alpha"), nargs="+", required=True)
+    sw.add_argument("--dim", type=int, default=2)
+    sw.add_argument("--protocol", choices=("cooling", "heating"), default="cooling")
+    sw.add_argument("--temperature-ratio", type=_float("temperature-ratio"), nargs="+", default=[0.0])
+    sww = sw.add_mutually_exclusive_group()
+    sww.add_argument("--tau-w", type=_float("tau-w"), nargs="+", default=None)
+    sww.add_argument("--temperature-change", type=_float("temperature-change"), nargs="+", default=None)
+    sw.add_argument("--particles", type=int, nargs="+", default=[1024], help="DSMC: N values (default 1024)")
+    sw.add_argument("--realisations", type=int, nargs="+", default=[100], help="DSMC: realisation counts (default 100)")
+    sw.add_argument("--seed", type=int, default=0)
+    sw.add_argument("--dtype", choices=("float32", "float64"), default="float32")
+    sw.add_argument("--tau-max", type=_float("tau-max"), default=3.0)
+    sw.add_argument("--outputs", type=int, default=61)
+    sw.add_argument("--out", required=True, metavar="DIR", help="sweep folder (rerun the same command to resume)")
+    sw.add_argument("--dask", nargs="?", const="local", default=None, metavar="ADDRESS",
+                    help="run points on a Dask cluster: a scheduler address, or a local cluster if omitted")
+    sw.add_argument("--workers", type=int, default=2, help="local Dask cluster size (default 2)")
+    sw.add_argument("--json", action="store_true")
+    sw.set_defaults(func=_sweep, text=_sweep_text)
     return p
 
 

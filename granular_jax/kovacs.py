@@ -128,6 +128,10 @@ def run_programme(
     dim = check_dim(dim)
     if engine not in ("sonine", "theory"):
         raise ProgrammeError(f"engine must be 'theory' or 'sonine' here, got {engine!r}")
+    if alpha == 1.0:
+        raise ProgrammeError(
+            "alpha = 1 (elastic): zeta0 = 0, so the gas does not cool and the final stage has no tau scale (1.18); use alpha < 1"
+        )
     model = SonineModel.from_alpha(alpha, dim, B=B, a2_s=a2_s, dtype=dtype)
     # B > 20 (alpha > ~0.97): a2 relaxes 20x faster than T moves; use the implicit solver.
     stiff = bool(float(model.B) > STIFF_B)
