@@ -36,6 +36,13 @@ def _float(name):
     return parse
 
 
+def _dim(text):
+    try:
+        return int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"dim must be one of (2, 3), got {text!r}") from None
+
+
 def _emit(obj, as_json, text_lines):
     from .result import to_json_value
 
@@ -136,16 +143,20 @@ def _kovacs(args):
 
 def _kovacs_text(r):
     ex = r["extremum"]
+    A2 = r["A2_ini"]
     lines = [
         f"Kovacs {r['programme']['meta']['protocol']} programme, engine {r['engine']}, alpha = {r['alpha']}, d = {r['dim']}",
-        f"  A2(t_w) = {r['A2_ini']}" + (f" +- {r['A2_ini_err']}" if r.get("A2_ini_err") is not None else ""),
+        ("  A2(t_w) undefined (a2_s = 0 at alpha_c)" if A2 is None else f"  A2(t_w) = {A2:.6g}")
+        + (f" +- {r['A2_ini_err']:.2g}" if r.get("A2_ini_err") is not None else ""),
     ]
     if ex.get("tau") is not None:
         err = f" +- {ex['beta_minus_1_err']:.2e}" if ex.get("beta_minus_1_err") is not None else ""
         kind = "maximum" if ex["beta_minus_1"] > 0 else "minimum"
         lines.append(f"  extremum of beta - 1: {ex['beta_minus_1']:.4e}{err} at tau - tau_w = {ex['tau']:.4f} ({kind} of beta)")
+    elif A2 is None:
+        lines.append("  no hump: a2_s = 0 at alpha_c, so a2(t_w) = a2_s and beta stays 1")
     else:
-        lines.append("  no extremum (A2(t_w) = 1: no hump)")
+        lines.append("  no extremum within the output range (no hump)")
     if r.get("plot"):
         lines.append(f"  plot written to {r['plot']}")
     return lines
@@ -161,7 +172,7 @@ def _sweep(args):
         engine=args.engine,
         alphas=tuple(args.alpha),
         protocol=args.protocol,
-        temperature_ratios=tuple(args.temperature_ratio),
+        temperature_ratios=tuple(args.temperature_ratio) if args.temperature_ratio else ((0.0,) if args.protocol == "cooling" else (math.inf,)),
         tau_ws=tuple(args.tau_w) if args.tau_w else None,
         temperature_changes=(tuple(args.temperature_change) if args.temperature_change else (None if args.tau_w else ((0.01,) if args.protocol == "cooling" else (2.0,)))),
         particles=tuple(args.particles),
@@ -191,48 +202,111 @@ def _sweep_text(r):
     return lines
 
 
+# --- fit-b --------------------------------------------------------------------
+
+
+def _fit_b(args):
+    import os
+    import tempfile
+
+    from . import theory
+    from .fit import fit_B_saved_run
+    from .kovacs import check_alpha, check_dim
+
+    window = tuple(args.window) if args.window else None
+    if args.from_file:
+        f = fit_B_saved_run(args.from_file, window=window, fit_a2_ini=args.fit_a2_ini, n_bootstrap=args.bootstrap, seed=args.seed)
+    else:
+        check_alpha(args.alpha)
+        check_dim(args.dim)
+        from .dsmc import commands as dsmc_commands
+
+        _default_window(args)
+        prog = _kovacs_programme(args)
+        tmp = None
+        if args.out is None:
+            fd, tmp = tempfile.mkstemp(suffix=".npz")
+            os.close(fd)
+            args.out = tmp
+        try:
+            dsmc_commands.kovacs_from_args(prog, args)
+            f = fit_B_saved_run(args.out, window=window, fit_a2_ini=args.fit_a2_ini, n_bootstrap=args.bootstrap, seed=args.seed)
+        finally:
+            if tmp is not None:
+                os.unlink(tmp)
+    d = f.to_dict()
+    a, dim = d.get("alpha", args.alpha), d.get("dim", args.dim)
+    d["B_eqB"] = float(theory.B_explicit(a, dim))
+    d["B_gmt12"] = float(theory.B_gmt12(a, dim))
+    return d
+
+
+def _fit_b_text(d):
+    return [
+        f"B = {d['B']:.4f} +- {d['B_err']:.4f} ({d['error_method']}); (eq:B) gives {d['B_eqB']:.4f}, (1.15) {d['B_gmt12']:.4f}",
+        f"a2_s = {d['a2_steady_fit']:.5f} +- {d['a2_steady_fit_err']:.5f}; chi2/dof = {d['chi2_dof']:.2f}; window tau in {d['window']}",
+        f"exponential (2.8b) cross-check: B = {d['B_exponential']}",
+    ]
+
+
+def _add_programme_options(k):
+    k.add_argument("--protocol", choices=("cooling", "heating"), default="cooling")
+    k.add_argument(
+        "--temperature-ratio", type=_float("temperature-ratio"), default=None,
+        help="R = T_s(xi1)/T_s(xi0): [0, 1) cooling, (1, inf] heating; 'inf' accepted (default 0 cooling, inf heating)",
+    )
+    w = k.add_mutually_exclusive_group()
+    w.add_argument("--tau-w", type=_float("tau-w"), default=None, help="window length in tau (1.18) of xi1 (0 < R < inf)")
+    w.add_argument("--temperature-change", type=_float("temperature-change"), default=None,
+                   help="F = T(t_w)/T_s(xi0), strictly between R and 1 (default 0.01 if R = 0, 2 if R = inf, sqrt(R) otherwise)")
+    k.add_argument("--tau-max", type=_float("tau-max"), default=5.0, help="output range after t_w in tau (default 5)")
+    k.add_argument("--outputs", type=int, default=201, help="number of output times (default 201)")
+
+
 def build_parser():
     p = _Parser(prog="granular-jax", description="Memory effect in uniformly heated granular gases (Trizac & Prados 2014).")
     sub = p.add_subparsers(dest="command", required=True, parser_class=_Parser)
 
     t = sub.add_parser("theory", help="closed-form first-Sonine coefficients at one alpha")
     t.add_argument("--alpha", type=_float("alpha"), required=True, help="restitution coefficient in [0, 1]")
-    t.add_argument("--dim", type=int, default=2, help="dimension, 2 or 3 (default 2)")
+    t.add_argument("--dim", type=_dim, default=2, help="dimension, 2 or 3 (default 2)")
     t.add_argument("--json", action="store_true", help="print standard JSON")
     t.set_defaults(func=_theory, text=_theory_text)
 
     k = sub.add_parser("kovacs", help="the Kovacs hump after a cooling or heating programme")
     k.add_argument("--alpha", type=_float("alpha"), required=True, help="restitution coefficient in [0, 1]")
-    k.add_argument("--dim", type=int, default=2, help="dimension, 2 or 3 (default 2)")
-    k.add_argument("--protocol", choices=("cooling", "heating"), default="cooling")
-    k.add_argument(
-        "--temperature-ratio", type=_float("temperature-ratio"), default=0.0,
-        help="R = T_s(xi1)/T_s(xi0): [0, 1) cooling, (1, inf] heating; 'inf' accepted (default 0)",
-    )
-    w = k.add_mutually_exclusive_group()
-    w.add_argument("--tau-w", type=_float("tau-w"), default=None, help="window length in tau (1.18) of xi1 (0 < R < inf)")
-    w.add_argument("--temperature-change", type=_float("temperature-change"), default=None,
-                   help="F = T(t_w)/T_s(xi0), strictly between R and 1 (default 0.01 for cooling, 2 for heating)")
+    k.add_argument("--dim", type=_dim, default=2, help="dimension, 2 or 3 (default 2)")
+    _add_programme_options(k)
     k.add_argument("--engine", choices=("theory", "sonine", "dsmc"), default="sonine")
-    k.add_argument("--tau-max", type=_float("tau-max"), default=5.0, help="output range after t_w in tau (default 5)")
-    k.add_argument("--outputs", type=int, default=201, help="number of output times (default 201)")
     k.add_argument("--json", action="store_true", help="print standard JSON")
     k.add_argument("--plot", metavar="FILE", default=None, help="write a plot of beta - 1 to FILE (png, pdf, svg)")
-    try:
-        from .dsmc import commands as dsmc_commands
+    from .dsmc import commands as dsmc_commands
 
-        dsmc_commands.add_dsmc_options(k)
-        dsmc_commands.register(sub)
-    except (ImportError, AttributeError):  # the DSMC engine is optional until it lands
-        pass
+    dsmc_commands.add_dsmc_options(k)
+    dsmc_commands.register(sub)
     k.set_defaults(func=_kovacs, text=_kovacs_text)
+
+    fb = sub.add_parser("fit-b", help="fit B (and a2_s) to the kurtosis decay after t_w of a DSMC run")
+    fb.add_argument("--alpha", type=_float("alpha"), default=None, help="restitution coefficient in [0, 1] (not with --from)")
+    fb.add_argument("--dim", type=_dim, default=2)
+    _add_programme_options(fb)
+    dsmc_commands.add_dsmc_options(fb)
+    fb.add_argument("--from", dest="from_file", metavar="FILE", default=None,
+                    help="a run saved by `kovacs --engine dsmc --out FILE` (no new simulation)")
+    fb.add_argument("--window", type=_float("window"), nargs=2, metavar=("TAU_LO", "TAU_HI"), default=None,
+                    help="fit window in tau after t_w (default [0, 3/(4B)] with B of (eq:B))")
+    fb.add_argument("--fit-a2-ini", action="store_true", help="also fit a2(t_w)")
+    fb.add_argument("--bootstrap", type=int, default=200, help="bootstrap resamples of realisations (default 200)")
+    fb.add_argument("--json", action="store_true")
+    fb.set_defaults(func=_fit_b, text=_fit_b_text)
 
     sw = sub.add_parser("sweep", help="a resumable grid of Kovacs runs, saved as netCDF")
     sw.add_argument("--engine", choices=("theory", "sonine", "dsmc"), default="sonine")
     sw.add_argument("--alpha", type=_float("alpha"), nargs="+", required=True)
-    sw.add_argument("--dim", type=int, default=2)
+    sw.add_argument("--dim", type=_dim, default=2)
     sw.add_argument("--protocol", choices=("cooling", "heating"), default="cooling")
-    sw.add_argument("--temperature-ratio", type=_float("temperature-ratio"), nargs="+", default=[0.0])
+    sw.add_argument("--temperature-ratio", type=_float("temperature-ratio"), nargs="+", default=None,
+                    help="R values (default 0 for cooling, inf for heating)")
     sww = sw.add_mutually_exclusive_group()
     sww.add_argument("--tau-w", type=_float("tau-w"), nargs="+", default=None)
     sww.add_argument("--temperature-change", type=_float("temperature-change"), nargs="+", default=None)
@@ -252,8 +326,18 @@ def build_parser():
 
 
 def _default_window(args):
+    """Defaults that agree with what the user typed: R from the protocol, F from R."""
+    if getattr(args, "temperature_ratio", "absent") is None:
+        args.temperature_ratio = 0.0 if args.protocol == "cooling" else math.inf
     if getattr(args, "tau_w", "absent") is None and getattr(args, "temperature_change", "absent") is None:
-        args.temperature_change = 0.01 if args.protocol == "cooling" else 2.0
+        R = args.temperature_ratio
+        if R == 0:
+            args.temperature_change = 0.01
+        elif math.isinf(R) and R > 0:
+            args.temperature_change = 2.0
+        elif R > 0:
+            args.temperature_change = math.sqrt(R)
+        # otherwise R itself is invalid: the programme builder names it
 
 
 def main(argv=None):
@@ -261,7 +345,11 @@ def main(argv=None):
     args = parser.parse_args(argv)
     from .programme import ProgrammeError
 
+    import equinox as eqx
+
     try:
+        if args.command == "fit-b" and args.from_file is None and args.alpha is None:
+            raise CLIError("fit-b needs --alpha (and the programme and DSMC options), or --from FILE")
         if args.command == "kovacs":
             _default_window(args)
             if args.outputs < 2:
@@ -271,6 +359,16 @@ def main(argv=None):
     except (ProgrammeError, CLIError, ValueError) as e:
         msg = str(e).strip().splitlines()[0] if str(e).strip() else type(e).__name__
         sys.stderr.write(f"granular-jax {args.command}: error: {msg}\n")
+        return 2
+    except eqx.EquinoxRuntimeError as e:
+        # A solver that gave up (e.g. max_steps at an extreme input): say which, in one line.
+        lines = [ln.strip() for ln in str(e).splitlines() if ln.strip() and not ln.strip().startswith(("File", "Above", "Below", "-"))]
+        msg = next((ln for ln in lines if "equinox.EquinoxRuntimeError" in ln), lines[0] if lines else "solver failure")
+        msg = msg.replace("equinox.EquinoxRuntimeError: ", "")
+        sys.stderr.write(f"granular-jax {args.command}: error: the numerical solver failed for these inputs: {msg}\n")
+        return 2
+    except ArithmeticError as e:
+        sys.stderr.write(f"granular-jax {args.command}: error: arithmetic failure for these inputs ({type(e).__name__}: {e})\n")
         return 2
     except KeyboardInterrupt:
         sys.stderr.write(f"granular-jax {args.command}: interrupted\n")

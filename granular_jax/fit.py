@@ -30,7 +30,7 @@ import optimistix as optx
 from . import theory
 from .sonine import SonineModel, Tolerances, solve_rescaled
 
-__all__ = ["BFit", "fit_B", "default_window", "model_a2", "fit_exponential", "loss"]
+__all__ = ["BFit", "fit_B", "fit_B_saved_run", "decay_from_saved_run", "default_window", "model_a2", "fit_exponential", "loss"]
 
 
 def default_window(B_guess: float) -> tuple[float, float]:
@@ -45,18 +45,19 @@ def default_window(B_guess: float) -> tuple[float, float]:
 FIT_TOL = Tolerances(rtol=1e-9, atol=1e-13)
 
 
-def model_a2(params, tau, a2_ini, *, fit_a2_ini=False, tol=FIT_TOL, forward_mode=False):
+def model_a2(params, tau, a2_ini, *, fit_a2_ini=False, tol=FIT_TOL, forward_mode=False, throw=True):
     """a2(tau) of (1.17) for params = (B, a2_s[, a2_ini]) from beta = 1 at tau = 0."""
     B, a2s = params[0], params[1]
     a0 = params[2] if fit_a2_ini else a2_ini
     m = SonineModel(zeta0=jnp.ones_like(B), a2_s=a2s, B=B, zeta0_B=B)  # zeta0 is unused by (1.17)
-    ys = solve_rescaled(m, jnp.stack([jnp.zeros_like(B), a0 - a2s]), tau, tol=tol, forward_mode=forward_mode)
+    ys = solve_rescaled(m, jnp.stack([jnp.zeros_like(B), a0 - a2s]), tau, tol=tol, forward_mode=forward_mode, throw=throw)
+    ys = jnp.where(jnp.isfinite(ys), ys, 1e10)  # a trial that blew up: a huge residual, not a NaN
     return a2s + ys[:, 1]
 
 
 def _residuals(params, args):
     tau, a2, err, a2_ini, fit_a2_ini = args
-    return (model_a2(params, tau, a2_ini, fit_a2_ini=fit_a2_ini, forward_mode=True) - a2) / err
+    return (model_a2(params, tau, a2_ini, fit_a2_ini=fit_a2_ini, forward_mode=True, throw=False) - a2) / err
 
 
 def loss(params, tau, a2, a2_err, a2_ini, fit_a2_ini=False):
@@ -271,3 +272,41 @@ def fit_B(
         B_exponential_err=Bx_err,
         n_points=n_pts,
     )
+
+
+def decay_from_saved_run(path):
+    """(tau, per-realisation a2 (realisations, K), header) of the final stage of a saved DSMC run.
+
+    tau is (1.18) of the final drive: tau = zeta0 sqrt(T_s) t / 2 with the engine's T_s.
+    """
+    from .dsmc.io import load_run
+
+    try:
+        run = load_run(path)
+    except (OSError, ValueError, KeyError) as e:
+        raise ValueError(f"cannot read saved run {path}: {e}") from None
+    header = run["header"]
+    ks = [k for k, st in enumerate(header["stages"]) if st["outputs"] > 0]
+    if not ks:
+        raise ValueError(f"saved run {path} has no outputs to fit")
+    k = ks[-1]
+    T_s = header["stages"][k]["T_s"]
+    alpha, dim = header["settings"]["alpha"], header["settings"]["dim"]
+    tau = np.asarray(run[f"stage{k}_t"]) * float(theory.zeta0(alpha, dim)) * math.sqrt(T_s) / 2
+    a2 = np.asarray(run[f"stage{k}_a2"], float)
+    if a2.shape[0] != len(tau) and a2.shape[1] == len(tau):
+        pass
+    elif a2.shape[0] == len(tau):
+        a2 = a2.T
+    return tau, a2, header
+
+
+def fit_B_saved_run(path, **kw) -> BFit:
+    """`fit_B` on the final stage of a run saved by `kovacs --engine dsmc --out FILE`."""
+    tau, a2, header = decay_from_saved_run(path)
+    st = header["settings"]
+    f = fit_B(tau, per_realisation=a2, alpha=st["alpha"], dim=st["dim"], **kw)
+    f.meta.update({"from": str(path), "alpha": st["alpha"], "dim": st["dim"], "particles": st["particles"],
+                   "realisations": st["realisations"], "seed": st["seed"],
+                   "calibration": header.get("calibration")})
+    return f

@@ -52,6 +52,7 @@ __all__ = [
 
 SUPPORTED_DIMS = (2, 3)
 STIFF_B = 20.0
+MAX_B_SONINE = 3e5  # alpha ~ 1 - 1e-6 (d = 2): beyond it the event root-finds fail
 
 
 def check_alpha(alpha) -> float:
@@ -140,6 +141,11 @@ def run_programme(
             f"dtype float32 cannot resolve the Sonine dynamics at alpha = {alpha} (B = {float(model.B):.3g} > {STIFF_B:g}: "
             "stiff, and the hump is below float32 resolution); use dtype float64"
         )
+    if float(model.B) > MAX_B_SONINE:
+        raise ProgrammeError(
+            f"alpha = {alpha} is too close to 1 for the ODE engines (B = {float(model.B):.3g} > {MAX_B_SONINE:g}: "
+            "a2 relaxes that many times faster than T); use alpha <= 0.999999"
+        )
     tol = Tolerances.for_dtype(dtype, stiff=stiff)
     T, a2 = _initial_state(programme.initial, model)
     *windows, final = programme.stages
@@ -182,12 +188,18 @@ def run_programme(
         raise ProgrammeError("the final stage needs a drive with T_s > 0 and alpha < 1 (its outputs are in tau of (1.18))")
     if final.output_unit != "tau":
         raise ProgrammeError("the theory and sonine engines report the final stage in tau")
-    taus = np.asarray(final.outputs if final.outputs else np.linspace(0, 5, 201))
+    if not (isinstance(final.end, Duration) and final.end.tau is not None):
+        raise ProgrammeError("the final stage must end after a Duration(tau=...) for the theory and sonine engines")
+    taus = np.asarray(final.outputs if final.outputs else np.linspace(0, final.end.tau, 201))
+    if taus[-1] > final.end.tau * (1 + 1e-12):
+        raise ProgrammeError(f"outputs go to tau = {taus[-1]}, past the final stage's end at tau = {final.end.tau}")
     a2s = float(model.a2_s)
     x0 = math.sqrt(T_s / T) - 1.0
     u0 = a2 - a2s
     A2_ini = (a2 / a2s) if a2s != 0.0 else None
     tau_max = float(taus[-1])
+    if stiff:  # atol relative to this stage's deviations (they are tiny near alpha = 1)
+        tol = Tolerances.for_dtype(dtype, stiff=True, scale=max(abs(x0), abs(u0), 1e-300))
     if engine == "sonine":
         ys = solve_rescaled(model, jnp.asarray([x0, u0], dtype), jnp.asarray(taus, dtype), tol=tol)
         bm1 = np.asarray(ys[:, 0])
@@ -255,6 +267,7 @@ def window_A2_curve(alpha, dim, temperature_ratio, tau_w, *, dtype=jnp.float64, 
     T_s(xi1)/T_s(xi0) in (0, inf). In that scale the window starts at
     beta = sqrt(R), A2 = 1 and obeys (1.17).
     """
+    alpha, dim = check_alpha(alpha), check_dim(dim)
     R = float(temperature_ratio)
     if not (0 < R < math.inf) or R == 1:
         raise ProgrammeError(f"temperature-ratio must be in (0, 1) or (1, inf) here, got {R}")
@@ -292,6 +305,7 @@ def optimal_waiting_time(alpha, dim, temperature_ratio, *, tau_max=10.0, B="expl
     t_w* = 2 tau_w* / (zeta0 sqrt(T_s(xi1))) with T_s(xi0) = 1; it diverges
     as xi1 -> 0 although tau_w* -> 0 (Sec. IV.B). Returns Nones if A2 is monotone.
     """
+    alpha, dim = check_alpha(alpha), check_dim(dim)
     R = float(temperature_ratio)
     if not (0 < R < math.inf) or R == 1:
         raise ProgrammeError(f"temperature-ratio must be in (0, 1) or (1, inf) here, got {R}")

@@ -295,15 +295,17 @@ def kovacs_programme(
     if protocol not in ("cooling", "heating"):
         raise ProgrammeError(f"protocol must be 'cooling' or 'heating', got {protocol!r}")
     R = _finite_nonneg("temperature-ratio", temperature_ratio, allow_inf=True)
+    if R != 0 and not math.isinf(R) and not (1e-100 <= R <= 1e100):
+        raise ProgrammeError(f"temperature-ratio must be 0, inf or within [1e-100, 1e100], got {R} (use 0 or inf for the limits)")
     if protocol == "cooling" and not R < 1:
         raise ProgrammeError(f"temperature-ratio must be in [0, 1) for the cooling protocol, got {R}")
     if protocol == "heating" and not R > 1:
         raise ProgrammeError(f"temperature-ratio must be in (1, inf] for the heating protocol, got {R}")
     if (tau_w is None) == (temperature_change is None):
         raise ProgrammeError("give exactly one of tau-w or temperature-change")
-    tau_max = _finite_nonneg("tau-max", tau_max)
-    if tau_max <= 0:
-        raise ProgrammeError(f"tau-max must be > 0, got {tau_max}")
+    tau_max = float(tau_max)
+    if not (0 < tau_max < math.inf):
+        raise ProgrammeError(f"tau-max must be in (0, inf), got {tau_max}")
     if outputs is None:
         outputs = default_output_grid(tau_max, n_outputs)
 
@@ -325,7 +327,8 @@ def kovacs_programme(
     F = _finite_nonneg("temperature-change", temperature_change, allow_inf=False)
     lo, hi = sorted((R, 1.0))
     if not (lo < F < hi):
-        raise ProgrammeError(f"temperature-change must be strictly between {lo} and {hi} (R and 1), got {F}")
+        names = "R and 1" if R < 1 else "1 and R"
+        raise ProgrammeError(f"temperature-change must be strictly between {lo} and {hi} ({names}), got {F}")
     meta["temperature_change"] = F
     if math.isinf(R):
         window = Stage(Drive(T_s=1.0), Duration(t=0.0), action=GaussianKick(T=F), name="window")

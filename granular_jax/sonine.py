@@ -16,6 +16,8 @@ a2_s never recompiles); the solves are jitted functions of it.
 
 from __future__ import annotations
 
+import math
+
 import diffrax
 import equinox as eqx
 import jax
@@ -76,11 +78,19 @@ class Tolerances(eqx.Module):
     stiff: bool = eqx.field(static=True, default=False)
 
     @staticmethod
-    def for_dtype(dtype, stiff=False):
+    def for_dtype(dtype, stiff=False, scale=1.0):
+        """Tolerances for a dtype; `scale` is the size of the state (for the stiff solver).
+
+        Kvaerno5's implicit stages converge against atol, so it cannot be tiny;
+        it is set 12 decades below the state's size (rounded to a power of ten,
+        so that few distinct values compile).
+        """
         if jnp.dtype(dtype) == jnp.float32:
             return Tolerances(rtol=1e-6, atol=1e-9, root_rtol=1e-5, stiff=stiff)
-        # Kvaerno5's implicit stages converge against atol: keep it reachable.
-        return Tolerances(atol=1e-14, stiff=True) if stiff else Tolerances()
+        if stiff:
+            decade = math.floor(math.log10(max(abs(scale), 1e-280)))
+            return Tolerances(atol=10.0 ** (decade - 12), stiff=True)
+        return Tolerances()
 
     def solver(self):
         return diffrax.Kvaerno5() if self.stiff else diffrax.Tsit5()
@@ -95,7 +105,8 @@ def physical_rhs(t, y, args):
     dT = xi2 - model.zeta0 * T * sqrtT * (1 + 3 * a2 / 16)  # (1.7)
     # (1.14) divided by beta: 2 zeta0 sqrt(T) [(1 - beta^3) a2 + B (a2_s - a2)],
     # with zeta0 beta^3 = xi^2 / ((1 + 3 a2_s/16) T^(3/2)) from (1.9).
-    drive_term = xi2 / ((1 + 3 * model.a2_s / 16) * T * sqrtT)
+    # xi = 0 exactly (free cooling) must stay 0 even where T^(3/2) underflows.
+    drive_term = jnp.where(xi2 == 0, 0.0, xi2 / ((1 + 3 * model.a2_s / 16) * T * sqrtT))
     da2 = 2 * sqrtT * (model.zeta0 * a2 - drive_term * a2 + model.zeta0_B * (model.a2_s - a2))
     return jnp.stack([dT, da2])
 
@@ -202,11 +213,13 @@ def solve_to_temperature(model, xi2, y0, T_cross, *, tol=Tolerances()):
 
 
 @eqx.filter_jit
-def solve_rescaled(model, y0, ts, *, tol=Tolerances(), forward_mode: bool = False):
+def solve_rescaled(model, y0, ts, *, tol=Tolerances(), forward_mode: bool = False, throw: bool = True):
     """Integrate (beta - 1, a2 - a2_s) of (1.17) from tau = 0 to ts[-1]; returns ys at ts.
 
     `forward_mode=True` differentiates by JVP (diffrax.ForwardMode): cheaper for
     Jacobians with few parameters and many outputs, as in the fit of B.
+    `throw=False` returns non-finite values instead of raising (an optimiser's
+    trial parameters may make the ODE blow up).
     """
     y0 = jnp.asarray(y0)
     ts = jnp.asarray(ts, y0.dtype)
@@ -222,6 +235,7 @@ def solve_rescaled(model, y0, ts, *, tol=Tolerances(), forward_mode: bool = Fals
         stepsize_controller=_controller(tol),
         max_steps=tol.max_steps,
         adjoint=diffrax.ForwardMode() if forward_mode else diffrax.RecursiveCheckpointAdjoint(),
+        throw=throw,
     )
     return sol.ys
 

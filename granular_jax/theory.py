@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import math
 
+import jax
 import jax.numpy as jnp
 
 __all__ = [
@@ -34,8 +35,9 @@ __all__ = [
     "beta_long_time",
 ]
 
-# Sign change of a2_s, (1.10): the factor (1 - 2 alpha^2).
-ALPHA_C = 1.0 / math.sqrt(2.0)
+# Sign change of a2_s, (1.10): the factor (1 - 2 alpha^2). sqrt(0.5) is the double
+# nearest 1/sqrt(2) (1/math.sqrt(2) is one ulp below it).
+ALPHA_C = math.sqrt(0.5)
 
 
 def _f(alpha):
@@ -58,9 +60,15 @@ def zeta0(alpha, dim: int = 2):
 
 
 def _one_minus_2a2(a):
-    # 1 - 2 alpha^2 factored so that it is exactly 0 at alpha = ALPHA_C in floating point.
+    """1 - 2 alpha^2, exactly 0 within two ulps of alpha_c (in the input's dtype).
+
+    Without the snap, the doubles next to 1/sqrt(2) give a2_s ~ 1e-17 and a
+    spurious finite A2 = a2/a2_s; the gradient (-4 alpha) is kept there.
+    """
     r2 = math.sqrt(2.0)
-    return (1 - r2 * a) * (1 + r2 * a)
+    val = (1 - r2 * a) * (1 + r2 * a)
+    snap = jnp.abs(a - ALPHA_C) <= 2 * jnp.finfo(a.dtype).eps
+    return jnp.where(snap, -4 * a * (a - jax.lax.stop_gradient(a)) + 0.0, val)  # + 0.0: no -0.0
 
 
 def _a2s_denominator(a, d):

@@ -73,6 +73,11 @@ def test_kovacs_heating_inf_and_alpha_c_null(capsys):
         (["kovacs", "--alpha", "0.3", "--temperature-ratio", "0.5", "--tau-w", "-1"], "tau-w"),
         (["kovacs", "--alpha", "0.3", "--temperature-ratio", "0", "--tau-w", "1"], "tau-w needs"),
         (["kovacs", "--alpha", "abc"], "alpha must be a number"),
+        (["kovacs", "--alpha", "0.9999999"], "too close to 1"),
+        (["kovacs", "--alpha", "0.3", "--protocol", "heating", "--temperature-ratio", "1e300", "--tau-w", "1"], "[1e-100, 1e100]"),
+        (["kovacs", "--alpha", "0.3", "--temperature-ratio", "0.04", "--tau-w", "1e4"], "solver failed"),
+        (["kovacs", "--alpha", "0.3", "--tau-max", "0"], "tau-max must be in (0, inf)"),
+        (["theory", "--alpha", "0.3", "--dim", "2.0"], "dim must be one of (2, 3)"),
     ],
 )
 def test_bad_input_is_one_line_and_exit_2(capsys, argv, needle):
@@ -85,6 +90,15 @@ def test_bad_input_is_one_line_and_exit_2(capsys, argv, needle):
     assert needle in err
     assert len(err.strip().splitlines()) == 1
     assert "Traceback" not in err
+
+
+def test_defaults_follow_protocol_and_ratio(capsys):
+    # R defaults to 0 (cooling) or inf (heating); F to 0.01, 2 or sqrt(R): never contradicting what was typed.
+    for argv in (["--temperature-ratio", "0.5"], ["--protocol", "heating"], ["--protocol", "heating", "--temperature-ratio", "1.5"]):
+        code, out, err = run(capsys, "kovacs", "--alpha", "0.3", "--engine", "theory", "--json", *argv)
+        assert code == 0, err
+        d = json.loads(out)
+        assert (d["extremum"]["beta_minus_1"] > 0) == ("heating" not in argv)
 
 
 def test_python_dash_m_entry_point():

@@ -14,7 +14,7 @@ from granular_jax.programme import kovacs_programme
 from granular_jax.sonine import SonineModel, physical_rhs, rescaled_extremum, rescaled_rhs, solve_physical, solve_rescaled
 
 
-def reference_kovacs(alpha, R, tau_w=None, F=None, taus=None, d=2):
+def reference_kovacs(alpha, R, tau_w=None, F=None, taus=None, d=2, method="DOP853", atol=1e-14):
     """Independent numpy/scipy version written from (1.7), (1.13)-(1.14) and (1.17) as printed."""
     z, a2s, B = float(th.zeta0(alpha, d)), float(th.a2_steady(alpha, d)), float(th.B_explicit(alpha, d))
     Ts1 = R  # T_s(xi0) = 1
@@ -32,20 +32,22 @@ def reference_kovacs(alpha, R, tau_w=None, F=None, taus=None, d=2):
 
     if tau_w is not None:
         t_w = 2 * tau_w / (z * math.sqrt(Ts1))  # (1.18)
-        sol = solve_ivp(window, (0, t_w), [1.0, a2s], method="DOP853", rtol=1e-10, atol=1e-14)
+        sol = solve_ivp(window, (0, t_w), [1.0, a2s], method=method, rtol=1e-10, atol=1e-14)
         T_w, a2_w = sol.y[:, -1]
     else:
         ev = lambda t, y: y[0] - F
         ev.terminal = True
-        sol = solve_ivp(window, (0, 1e6), [1.0, a2s], method="DOP853", rtol=1e-10, atol=1e-14, events=ev)
+        sol = solve_ivp(window, (0, 1e12), [1.0, a2s], method=method, rtol=1e-10, atol=1e-14, events=ev)
         T_w, a2_w = F, sol.y_events[0][0][1]
 
-    def final(tau, y):  # (1.17) in (beta, A2) as printed
-        beta, A2 = y
-        return [1 - beta**3 + 3 * a2s / 16 * (A2 - beta**3), 4 * ((1 - beta**3) * A2 + B * (1 - A2)) / beta]
+    def final(tau, y):  # (1.17) in (beta, A2) as printed, written in x = beta - 1, w = A2 - 1
+        x, w = y
+        beta, A2 = 1 + x, 1 + w
+        omb3 = -x * (3 + 3 * x + x * x)  # 1 - beta^3
+        return [omb3 + 3 * a2s / 16 * (A2 - beta**3), 4 * (omb3 * A2 + B * (1 - A2)) / beta]
 
-    sol = solve_ivp(final, (0, taus[-1]), [1.0, a2_w / a2s], t_eval=taus, method="DOP853", rtol=1e-10, atol=1e-14)
-    return a2_w / a2s, sol.y[0] - 1
+    sol = solve_ivp(final, (0, taus[-1]), [0.0, a2_w / a2s - 1], t_eval=taus, method=method, rtol=1e-12, atol=atol)
+    return a2_w / a2s, sol.y[0]
 
 
 @pytest.mark.parametrize(
@@ -70,6 +72,42 @@ def test_sonine_engine_against_scipy_dop853(alpha, protocol, R, tau_w, F):
     # beta - 1 is ~1e-3: compare with an absolute tolerance 1e-6 of its scale.
     scale = np.max(np.abs(bm1_ref))
     assert np.max(np.abs(res.beta_minus_1 - bm1_ref)) < 1e-6 * scale + 1e-13
+
+
+@pytest.mark.parametrize("alpha", [0.99, 0.999])
+def test_near_elastic_curve_against_explicit_solver(alpha):
+    # Stiff (B ~ 1/(1 - alpha)): the engine switches to implicit Kvaerno5 with atol scaled to the
+    # hump (~1e-7 .. 1e-10 here). Check it against explicit Tsit5 with a tiny atol and many steps.
+    from granular_jax.sonine import Tolerances
+
+    taus = np.linspace(0, 2, 21)
+    res = run_programme(kovacs_programme("cooling", 0.0, temperature_change=0.01, outputs=tuple(taus), tau_max=2.0), alpha=alpha)
+    m = SonineModel.from_alpha(alpha)
+    y0 = jnp.asarray([0.0, res.meta["a2_ini"] - float(m.a2_s)])
+    ref = solve_rescaled(m, y0, jnp.asarray(taus), tol=Tolerances(rtol=1e-12, atol=1e-30, max_steps=400000))
+    scale = np.max(np.abs(np.asarray(ref[:, 0])))
+    assert np.max(np.abs(res.beta_minus_1 - np.asarray(ref[:, 0]))) < 1e-6 * scale
+
+
+def test_no_recompilation_when_alpha_or_window_changes(monkeypatch):
+    import granular_jax.sonine as sonine
+
+    traces = {"n": 0}
+    real = sonine.rescaled_rhs
+
+    def counting(tau, y, args):
+        traces["n"] += 1
+        return real(tau, y, args)
+
+    monkeypatch.setattr(sonine, "rescaled_rhs", counting)
+    m = SonineModel.from_alpha(0.3)
+    ts = jnp.linspace(0, 2, 11)
+    solve_rescaled(m, jnp.asarray([0.0, 0.05]), ts)
+    n_first = traces["n"]
+    assert n_first > 0
+    for a, u in ((0.0, 0.1), (0.8, -0.01), (0.5, 0.02)):
+        solve_rescaled(SonineModel.from_alpha(a), jnp.asarray([0.0, u]), ts)
+    assert traces["n"] == n_first  # alpha, B, a2_s and the initial state are array leaves: no retrace
 
 
 def test_steady_point_is_a_fixed_point():
@@ -170,6 +208,25 @@ def test_extremes_are_finite(dtype, alpha):
             assert np.isfinite(r.A2_ini)
             # long times: back to the steady state
             assert abs(r.beta_minus_1[-1]) < 1e-6 * max(1e-3, np.max(np.abs(r.beta_minus_1))) + (1e-7 if dtype == jnp.float32 else 1e-15)
+
+
+def test_programme_validation():
+    from granular_jax.programme import Drive, Duration, ProgrammeError, Stage, TemperatureCrossing
+
+    with pytest.raises(ProgrammeError, match="drive T_s"):
+        Drive(T_s=-1.0)
+    with pytest.raises(ProgrammeError, match="exactly one of t or tau"):
+        Duration(t=1.0, tau=1.0)
+    with pytest.raises(ProgrammeError, match="exactly one of t or tau"):
+        Duration()
+    with pytest.raises(ProgrammeError, match="> 0"):
+        TemperatureCrossing(T=0.0)
+    with pytest.raises(ProgrammeError, match="strictly increasing"):
+        Stage(Drive(1.0), Duration(tau=1.0), outputs=(0.0, 0.5, 0.5))
+    with pytest.raises(ProgrammeError, match="1 and R"):
+        kovacs_programme("heating", 4.0, temperature_change=5.0)
+    with pytest.raises(ProgrammeError, match="past the final stage's end"):
+        run_programme(kovacs_programme("cooling", 0.0, temperature_change=0.1, tau_max=1.0, outputs=(0.0, 0.5, 2.0)), alpha=0.3)
 
 
 def test_alpha_one_with_drive_is_refused():

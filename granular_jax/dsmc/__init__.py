@@ -1,0 +1,18 @@
+"""Ensemble DSMC of the homogeneous Boltzmann-Fokker-Planck equation (1.2).
+
+Realisations x N particles x d, one jit-compiled exact Bird step over the whole
+batch, white noise applied lazily (exact) or by the paper's kicks. See
+docs/dsmc.md for the schemes, the sampling phase and the estimators.
+"""
+
+from .calibration import calibrate as calibrate
+from .collisions import beta1 as beta1, collide as collide, energy_loss as energy_loss
+from .io import load_run as load_run, save_run as save_run
+from .observables import (
+    a2_bias as a2_bias,
+    bias_corrected_a2 as bias_corrected_a2,
+    speed_distribution as speed_distribution,
+)
+from .run import cool as cool, execute as execute, run_programme as run_programme, steady as steady
+from .runner import Runner as Runner
+from .state import Config as Config, Ensemble as Ensemble

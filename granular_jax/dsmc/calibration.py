@@ -1,0 +1,117 @@
+"""T_s(xi) = c xi^(4/3) and a2_s of the engine, measured for its own settings.
+
+Hard particles have no intrinsic velocity scale, so T_s(xi) = c xi^(4/3)
+exactly; c and a2_s depend on N, the noise scheme and the dtype at the 1e-4
+level, so they are measured in a separate run of fixed size (`realisations`,
+`tau` of sampling after `relax_tau` of relaxation, all at xi = 1) with its own
+key (`CALIBRATION_SEED`, never the seed of the run it serves): a run's
+trajectories then do not depend on anything but (seed, r). Results are cached
+in memory and on disk (`$GRANULAR_JAX_CACHE`, default ~/.cache/granular_jax;
+set it to an empty string to disable the disk cache), keyed by every setting.
+
+c and a2_s are time averages over the sampling window per realisation, then
+means over realisations; errors are standard errors across realisations
+(which are independent), so time correlations are accounted for.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+from pathlib import Path
+
+import numpy as np
+
+from .. import theory
+from .runner import Runner
+
+__all__ = ["calibrate", "CALIBRATION_SEED", "DEFAULTS"]
+
+CALIBRATION_SEED = 20140917
+DEFAULTS = {"realisations": 256, "tau": 50.0, "relax_tau": 5.0, "dtau": 0.25}
+_MEMORY: dict[str, dict] = {}
+
+
+def _cache_file():
+    root = os.environ.get("GRANULAR_JAX_CACHE", str(Path.home() / ".cache" / "granular_jax"))
+    return None if root == "" else Path(root) / "dsmc_calibration.json"
+
+
+def _key(**kw):
+    return json.dumps(kw, sort_keys=True)
+
+
+def steady_series(*, alpha, dim, particles, realisations, seed, dtype, scheme, tau, relax_tau, dtau, chunk=20000,
+                  progress=None):
+    """Per-realisation time series of T (in units of T_s(xi=1) of (1.11)) and a2 in the steady state at xi = 1."""
+    r = Runner(alpha=alpha, dim=dim, particles=particles, realisations=realisations, seed=seed, dtype=dtype,
+               scheme=scheme, chunk=chunk, progress=progress)
+    Ts_th = float(theory.steady_temperature(1.0, float(alpha), dim))
+    t_of_tau = 2.0 / (float(theory.zeta0(float(alpha), dim)) * np.sqrt(Ts_th))
+    r.init_velocities("maxwellian", T=Ts_th)
+    r.set_drive(1.0)
+    r.start_stage()
+    r.run_until(relax_tau * t_of_tau)
+    r.sync(relax_tau * t_of_tau)
+    r.start_stage()
+    n = max(1, int(round(tau / dtau)))
+    Ts, a2s = [], []
+    for k in range(1, n + 1):
+        t = k * dtau * t_of_tau
+        r.run_until(t)
+        m = r.sync(t)
+        Ts.append(m["T"] / Ts_th)
+        a2s.append(m["a2"])
+    return np.asarray(Ts).T, np.asarray(a2s).T, Ts_th, r
+
+
+def calibrate(*, alpha, dim, particles, scheme="lazy", dtype="float32", realisations=None, tau=None,
+              relax_tau=None, dtau=None, cache=True, progress=None):
+    """Measure c (T_s = c xi^(4/3)) and a2_s for these settings; cached per settings.
+
+    Returns {"c", "c_err", "a2_steady", "a2_steady_err", "settings"}.
+    """
+    alpha = float(alpha)
+    if alpha >= 1:
+        raise ValueError("alpha must be < 1 for a heated steady state (an elastic driven gas heats forever)")
+    p = dict(DEFAULTS)
+    for k, v in (("realisations", realisations), ("tau", tau), ("relax_tau", relax_tau), ("dtau", dtau)):
+        if v is not None:
+            p[k] = v
+    settings = dict(alpha=alpha, dim=int(dim), particles=int(particles), scheme=scheme, dtype=dtype,
+                    seed=CALIBRATION_SEED, version=2, **p)
+    key = _key(**settings)
+    if cache and key in _MEMORY:
+        return dict(_MEMORY[key])
+    f = _cache_file() if cache else None
+    if f is not None and f.exists():
+        try:
+            disk = json.loads(f.read_text())
+            if key in disk:
+                _MEMORY[key] = disk[key]
+                return dict(disk[key])
+        except (OSError, ValueError):
+            pass
+    T, a2, Ts_th, _ = steady_series(alpha=alpha, dim=dim, particles=particles, realisations=p["realisations"],
+                                    seed=CALIBRATION_SEED, dtype=dtype, scheme=scheme, tau=p["tau"],
+                                    relax_tau=p["relax_tau"], dtau=p["dtau"], progress=progress)
+    Tr = T.mean(axis=1) * Ts_th  # physical T_s(xi = 1) per realisation = c
+    ar = a2.mean(axis=1)
+    R = Tr.size
+    out = {
+        "c": float(Tr.mean()),
+        "c_err": float(Tr.std(ddof=1) / np.sqrt(R)),
+        "a2_steady": float(ar.mean()),
+        "a2_steady_err": float(ar.std(ddof=1) / np.sqrt(R)),
+        "settings": settings,
+    }
+    _MEMORY[key] = out
+    if f is not None:
+        try:
+            f.parent.mkdir(parents=True, exist_ok=True)
+            disk = json.loads(f.read_text()) if f.exists() else {}
+            disk[key] = out
+            f.write_text(json.dumps(disk, indent=1))
+        except (OSError, ValueError):
+            pass
+    return dict(out)

@@ -1,0 +1,382 @@
+"""Run a driving programme (`granular_jax.programme`) with ensemble DSMC; `steady` and `cool`.
+
+Programme semantics for DSMC:
+
+- Drives are steady temperatures; the engine maps T_s to xi with its calibrated
+  T_s = c xi^(4/3) (`calibration`), never with (1.11).
+- `TemperatureCrossing(T)`: each realisation stops at its own first crossing
+  (the collision after which its T is past T; with noise the not-yet-applied
+  noise enters as its expectation), is synchronised there, and its clock for the
+  next stage starts at its own crossing.
+- `RescaleTo(T)`: every realisation's velocities rescaled (about its centre of
+  mass) to exactly T. `GaussianKick(T)`: every component of every velocity
+  receives N(0, (T - T_s) N/(N-1)) with T_s the stage's drive (the R = inf window); the
+  factor makes the mean peculiar T rise by exactly T - T_s once the centre of mass is removed.
+- `MatchTemperature(None)` (the tau_w procedure) reads the ensemble-mean T at the
+  stage start: such a programme is exempt from the reproducibility promise
+  (realisation r's trajectory then depends on the others).
+- Outputs: all particles brought to the output time exactly (the state after all
+  candidates with time <= t_out); the noise is applied up to t_out ("lazy") or up
+  to the last kick ("kicks").
+"""
+
+from __future__ import annotations
+
+import math
+import time
+
+import numpy as np
+
+from .. import theory
+from ..programme import (
+    Drive,
+    Duration,
+    GaussianKick,
+    Maxwellian,
+    MatchTemperature,
+    Programme,
+    ProgrammeError,
+    RescaleTo,
+    SavedState,
+    SonineState,
+    Stage,
+    SteadyState,
+    TemperatureCrossing,
+)
+from ..result import KovacsResult
+from . import observables as obs
+from .calibration import calibrate
+from .extremum import bootstrap_extremum
+from .runner import Runner
+from .validate import check_settings
+
+__all__ = ["run_programme", "execute", "steady", "cool"]
+
+
+def _bar(progress, desc):
+    if not progress:
+        return None
+    from tqdm import tqdm
+
+    return tqdm(desc=desc, unit=" iter", leave=False, mininterval=0.5)
+
+
+def _drive_T(stage, runner):
+    d = stage.drive
+    if isinstance(d, Drive):
+        return d.T_s
+    if d.target is not None:
+        return d.target
+    return float(np.mean(runner.T))
+
+
+def _t_of(x, unit, T_s, alpha, dim, what):
+    if unit == "t":
+        return x
+    if T_s <= 0:
+        raise ProgrammeError(f"{what} is given in tau, which needs a drive with T_s > 0")
+    return x * 2.0 / (float(theory.zeta0(alpha, dim)) * math.sqrt(T_s))
+
+
+def _xi2(T_s, c):
+    return 0.0 if T_s == 0 else (T_s / c) ** 1.5
+
+
+def execute(programme: Programme, runner: Runner, c: float | None, *, record_all=False):
+    """Run `programme` on `runner` (already constructed). Returns a list of per-stage records:
+    {"name", "T_s", "t", "T" (R, K), "a2" (R, K), "s" (R, K), "gs2" (R, K)} (outputs only)."""
+    a, d = runner.alpha, runner.dim
+
+    def need_c(T_s):
+        if T_s > 0 and c is None:
+            raise ProgrammeError("a programme with a drive needs alpha < 1 (no steady state at alpha = 1)")
+
+    ini = programme.initial
+    stages = list(programme.stages)
+    if isinstance(ini, Maxwellian):
+        runner.init_velocities("maxwellian", T=ini.T)
+    elif isinstance(ini, SonineState):
+        runner.init_velocities("sonine", T=ini.T, a2=ini.a2)
+    elif isinstance(ini, SteadyState):
+        if ini.T_s <= 0:
+            raise ProgrammeError("steady state needs T_s > 0")
+        need_c(ini.T_s)
+        runner.init_velocities("maxwellian", T=ini.T_s)
+        stages.insert(0, Stage(Drive(ini.T_s), Duration(tau=ini.relax_tau), name="relax"))
+    elif isinstance(ini, SavedState):
+        from .io import load_state
+
+        runner.init_velocities(velocities=load_state(ini.path, runner))
+    else:
+        raise ProgrammeError(f"unknown initial state {ini!r}")
+
+    records = []
+    for stage in stages:
+        T_s = _drive_T(stage, runner)
+        need_c(T_s)
+        runner.set_drive(_xi2(T_s, c))
+        runner.start_stage()
+        rec = {"name": stage.name, "T_s": T_s, "t": [], "T": [], "a2": [], "s": [], "gs2": []}
+        records.append(rec)
+        bar = _bar(runner.progress, stage.name or "stage")
+        try:
+            if isinstance(stage.end, Duration):
+                t_end = _t_of(stage.end.t if stage.end.t is not None else stage.end.tau,
+                              "t" if stage.end.t is not None else "tau", T_s, a, d, "the duration")
+                outs = [_t_of(x, stage.output_unit, T_s, a, d, "outputs") for x in stage.outputs]
+                targets = sorted(set([x for x in outs if x <= t_end * (1 + 1e-12)] + [t_end]))
+                out_set = set(outs)
+                for tt in targets:
+                    runner.run_until(tt, bar=bar)
+                    m = runner.sync(tt)
+                    if tt in out_set:
+                        rec["t"].append(tt)
+                        for k, key in (("T", "T"), ("a2", "a2"), ("gs2", "gs2")):
+                            rec[k].append(m[key])
+                        rec["s"].append(2.0 * m["n_acc"] / runner.N)
+            else:
+                if stage.outputs:
+                    raise ProgrammeError("outputs are not supported in a stage that ends at a temperature crossing")
+                Tc = stage.end.T
+                direction = -1 if Tc < float(np.mean(runner.T)) else 1
+                if (direction < 0 and T_s >= Tc) or (direction > 0 and T_s <= Tc):
+                    raise ProgrammeError(
+                        f"the stage drive (T_s = {T_s}) never takes T across the crossing temperature {Tc}")
+                runner.run_until(np.inf, crossing=direction, T_cross=Tc, bar=bar)
+                runner.sync(None, crossing=direction)
+            if isinstance(stage.action, RescaleTo):
+                runner.rescale_to(stage.action.T)
+            elif isinstance(stage.action, GaussianKick):
+                var = stage.action.T - (T_s if T_s > 0 else float(np.mean(runner.T)))
+                if var < 0:
+                    raise ProgrammeError(f"GaussianKick to T = {stage.action.T} would need a negative variance")
+                # N/(N-1): the kick's centre-of-mass part is removed, so the peculiar T rises by exactly var
+                runner.sync(0.0, extra_var=np.full(runner.R, var * runner.N / (runner.N - 1)))
+        except KeyboardInterrupt:
+            runner.interrupted = True
+        finally:
+            if bar is not None:
+                bar.close()
+        for k in ("T", "a2", "s", "gs2"):
+            rec[k] = np.asarray(rec[k]).T.reshape(runner.R, -1) if rec[k] else np.zeros((runner.R, 0))
+        rec["t"] = np.asarray(rec["t"])
+        if runner.interrupted:
+            break
+    return records
+
+
+def _get_calibration(calibration, *, alpha, dim, particles, scheme, dtype, progress, **cal_kw):
+    if alpha >= 1:
+        return None
+    if calibration is None:
+        calibration = calibrate(alpha=alpha, dim=dim, particles=particles, scheme=scheme, dtype=dtype,
+                                progress=progress, **cal_kw)
+    for k in ("c", "c_err", "a2_steady", "a2_steady_err"):
+        if k not in calibration:
+            raise ValueError(f"calibration must give {k}")
+    return dict(calibration)
+
+
+def run_programme(programme: Programme, *, alpha, dim, particles, realisations, key_seed=0, dtype="float32",
+                  scheme="lazy", calibration=None, calibration_realisations=None, calibration_tau=None,
+                  chunk=20000, progress=None, out=None, n_boot=100, first_realisation=0) -> KovacsResult:
+    """Run a Kovacs-type programme with DSMC and return the final stage's outputs as a `KovacsResult`.
+
+    **Arguments:**
+
+    - `programme`: e.g. `kovacs_programme(...)`; the final stage's drive sets T_s of beta, Eq. (1.12),
+      and its outputs the grid (tau of (1.18) with zeta0 of (1.8)).
+    - `alpha`, `dim` (2 or 3), `particles` N >= 2, `realisations` >= 1, `key_seed`, `dtype`.
+    - `scheme`: "lazy" (exact noise, default) or "kicks" (the paper's).
+    - `calibration`: {c, c_err, a2_steady, a2_steady_err} to reuse; measured (and cached) otherwise.
+    - `out`: path to save the run (`granular_jax.dsmc.io`).
+
+    beta - 1 = sqrt(T_s / <T>) - 1 from ensemble-mean T; `beta_minus_1_err` is the jackknife error
+    combined with c_err/(2c); `extremum` from a fit with bootstrap errors; A2_ini = a2(t_w)/a2_s.
+    """
+    alpha = check_settings(alpha=alpha, dim=dim, particles=particles, realisations=realisations, dtype=dtype,
+                           scheme=scheme)
+    if not isinstance(programme, Programme):
+        raise ProgrammeError("programme must be a granular_jax.programme.Programme")
+    cal_kw = {}
+    if calibration_realisations is not None:
+        cal_kw["realisations"] = calibration_realisations
+    if calibration_tau is not None:
+        cal_kw["tau"] = calibration_tau
+    runner = Runner(alpha=alpha, dim=dim, particles=particles, realisations=realisations, seed=key_seed,
+                    dtype=dtype, scheme=scheme, chunk=chunk, progress=progress, first_realisation=first_realisation)
+    cal = _get_calibration(calibration, alpha=alpha, dim=dim, particles=particles, scheme=scheme, dtype=dtype,
+                           progress=runner.progress, **cal_kw)
+    if cal is None and any(not (isinstance(s.drive, Drive) and s.drive.T_s == 0) for s in programme.stages):
+        raise ProgrammeError("alpha must be < 1 for a programme with a drive (no steady state at alpha = 1)")
+    c = None if cal is None else cal["c"]
+    t_start = time.perf_counter()
+    records = execute(programme, runner, c)
+    wall = time.perf_counter() - t_start
+    final = records[-1]
+    result = kovacs_result(final, programme, runner, cal, n_boot=n_boot, wall=wall,
+                           complete=(len(records) >= len(programme.stages) and not runner.interrupted))
+    if out is not None:
+        from .io import save_run
+
+        save_run(out, programme=programme, runner=runner, records=records, calibration=cal, result=result)
+    return result
+
+
+def kovacs_result(final, programme, runner, cal, *, n_boot=100, wall=None, complete=True) -> KovacsResult:
+    a, d, N = runner.alpha, runner.dim, runner.N
+    T_s = final["T_s"]
+    z0 = float(theory.zeta0(a, d))
+    tau = np.asarray(final["t"]) * z0 * math.sqrt(T_s) / 2 if T_s > 0 else np.asarray(final["t"])
+    T, a2 = final["T"], final["a2"]
+    K = tau.size
+    c_rel = 0.0 if cal is None else cal["c_err"] / cal["c"] / 2
+    if K:
+        b, b_err = obs.jackknife_beta(T, T_s)
+        b_err = np.sqrt(b_err**2 + c_rel**2)
+        a2m, a2e = obs.mean_err(a2)
+        Tm, Te = obs.mean_err(T)
+    else:
+        b = b_err = a2m = a2e = Tm = Te = np.zeros(0)
+    A2_ini = A2_ini_err = None
+    if cal is not None and K and cal["a2_steady"] != 0:
+        a2s, a2s_e = cal["a2_steady"], cal["a2_steady_err"]
+        A2_ini = float(a2m[0] / a2s)
+        A2_ini_err = float(abs(A2_ini) * math.hypot(a2e[0] / a2m[0] if a2m[0] else 0, a2s_e / a2s))
+    if K >= 4 and T_s > 0:
+        s_star, y_star, s_err, y_err = bootstrap_extremum(tau, T, T_s, n_boot=n_boot, err=b_err)
+        y_tot = math.hypot(y_err, c_rel) if math.isfinite(y_err) else y_err
+        extremum = {"tau": s_star, "beta_minus_1": y_star, "beta_minus_1_err": y_tot, "tau_err": s_err,
+                    "beta_minus_1_err_stat": y_err}
+    else:
+        extremum = {"tau": None, "beta_minus_1": None, "beta_minus_1_err": None}
+    meta = {
+        "particles": N,
+        "realisations": runner.R,
+        "seed": runner.seed,
+        "dtype": runner.dtype,
+        "scheme": runner.scheme,
+        "alpha": a,
+        "dim": d,
+        "T_s_final": T_s,
+        "calibration": None if cal is None else {k: cal[k] for k in ("c", "c_err", "a2_steady", "a2_steady_err")},
+        "a2_estimator": "per-realisation (d/(d+2)) m4/m2^2 - 1 about the centre of mass, averaged; "
+                        "bias about -(2 + (d+12) a2)/(d N)",
+        "a2_bias_estimate": float(obs.a2_bias(a2m[-1], d, N)) if K else None,
+        "collisions_per_particle": (np.mean(final["s"], axis=0) if K else np.zeros(0)),
+        "T_err": Te,
+        "candidates": runner.candidates,
+        "majorant_violations": runner.majorant_violations(),
+        "reads_ensemble": programme.reads_ensemble,
+        "complete": bool(complete),
+        "interrupted": bool(runner.interrupted),
+        "wall_s": wall,
+        "programme": programme.to_dict(),
+    }
+    return KovacsResult(tau=tau, beta_minus_1=b, a2=a2m, A2_ini=A2_ini, extremum=extremum, engine="dsmc",
+                        beta_minus_1_err=b_err, a2_err=a2e, A2_ini_err=A2_ini_err, T=Tm, meta=meta)
+
+
+def steady(*, alpha, dim, particles, realisations, seed=0, dtype="float32", scheme="lazy", tau=20.0,
+           relax_tau=5.0, dtau=0.25, progress=None, chunk=20000) -> dict:
+    """Heated steady state: a2, a2_err, T, T_err with T in units of T_s of (1.11) (measured over `tau`
+    after `relax_tau` of relaxation, both in the rescaled time (1.18)); also the bias-corrected a2 and theory."""
+    alpha = check_settings(alpha=alpha, dim=dim, particles=particles, realisations=realisations, dtype=dtype,
+                           scheme=scheme)
+    if alpha >= 1:
+        raise ValueError("alpha must be < 1 for a heated steady state (an elastic driven gas heats forever)")
+    for name, x in (("tau", tau), ("relax-tau", relax_tau)):
+        if not (x > 0 and math.isfinite(x)):
+            raise ValueError(f"{name} must be > 0, got {x}")
+    from .calibration import steady_series
+
+    t0 = time.perf_counter()
+    T, a2, Ts_th, r = steady_series(alpha=alpha, dim=dim, particles=particles, realisations=realisations,
+                                    seed=seed, dtype=dtype, scheme=scheme, tau=tau, relax_tau=relax_tau, dtau=dtau,
+                                    progress=progress, chunk=chunk)
+    Tm, Te = obs.mean_err(T.mean(axis=1))
+    am, ae = obs.mean_err(a2.mean(axis=1))
+    return {
+        "a2": float(am),
+        "a2_err": float(ae),
+        "T": float(Tm),
+        "T_err": float(Te),
+        "a2_bias_corrected": float(obs.bias_corrected_a2(am, dim, particles)),
+        "a2_theory": float(theory.a2_steady(alpha, dim)),
+        "c": float(Tm * Ts_th),
+        "c_err": float(Te * Ts_th),
+        "alpha": alpha, "dim": dim, "particles": particles, "realisations": realisations, "seed": seed,
+        "dtype": dtype, "scheme": scheme, "tau": tau, "relax_tau": relax_tau,
+        "candidates": r.candidates, "majorant_violations": r.majorant_violations(),
+        "wall_s": time.perf_counter() - t0,
+    }
+
+
+def cool(*, alpha, dim, particles, realisations, seed=0, dtype="float32", s_relax=None, s_measure=None,
+         dlnT=0.1, progress=None, chunk=20000) -> dict:
+    """Free cooling from a Maxwellian at T = 1 (xi = 0): Haff's law and the homogeneous cooling state.
+
+    After `s_relax` collisions per particle (default 10/(1 - alpha^2), several a2 relaxation times),
+    over `s_measure` more (default the same), measures:
+    `cooling_rate` = -d ln T / ds (s = 2 x accepted collisions / N), by least squares of ln T_r on s_r per
+    realisation, then averaged; `cooling_rate_collisions` = (1 - alpha^2) <(g.sigma)^2> / (4 d T) over the
+    accepted collisions (T the logarithmic mean over each output interval); `a2` and the first-Sonine
+    form (1 - alpha^2)/d (1 + 3 a2/16)/(1 - a2/16) with the bias-corrected a2.
+    """
+    alpha = check_settings(alpha=alpha, dim=dim, particles=particles, realisations=realisations, dtype=dtype)
+    if alpha >= 1:
+        raise ValueError("alpha must be < 1 for free cooling (an elastic gas does not cool)")
+    lam = (1 - alpha**2) / dim  # approximate -dlnT/ds
+    s_relax = 10.0 / (1 - alpha**2) if s_relax is None else float(s_relax)
+    s_measure = 10.0 / (1 - alpha**2) if s_measure is None else float(s_measure)
+    z0 = float(theory.zeta0(alpha, dim))
+    t0 = time.perf_counter()
+    r = Runner(alpha=alpha, dim=dim, particles=particles, realisations=realisations, seed=seed, dtype=dtype,
+               chunk=chunk, progress=progress)
+    r.init_velocities("maxwellian", T=1.0)
+    r.set_drive(0.0)
+    r.start_stage()
+    # Output times from Haff's law T = (1 + z0 t/2)^-2: a drop of dlnT per output.
+    n_rel = max(1, int(math.ceil(lam * s_relax / dlnT)))
+    n_meas = max(3, int(math.ceil(lam * s_measure / dlnT)))
+    ks = np.arange(1, n_rel + n_meas + 1)
+    times = (2 / z0) * (np.exp(ks * dlnT / 2) - 1)
+    Ts, a2s, ss, gs = [], [], [], []
+    for t in times:
+        r.run_until(t)
+        m = r.sync(t)
+        Ts.append(m["T"]); a2s.append(m["a2"]); ss.append(2.0 * m["n_acc"] / particles); gs.append(m["gs2"])
+    T = np.asarray(Ts).T[:, n_rel - 1:]
+    a2 = np.asarray(a2s).T[:, n_rel:]
+    s = np.asarray(ss).T[:, n_rel - 1:]
+    gs2 = np.asarray(gs).T[:, n_rel:]
+    lnT = np.log(T)
+    sc = s - s.mean(axis=1, keepdims=True)
+    slope = -np.sum(sc * (lnT - lnT.mean(axis=1, keepdims=True)), axis=1) / np.sum(sc * sc, axis=1)
+    rate, rate_err = obs.mean_err(slope)
+    # per interval: (1 - alpha^2) sum (g.s)^2 / (4 d T_lm n_acc); n_acc = N ds / 2
+    T0, T1 = T[:, :-1], T[:, 1:]
+    with np.errstate(invalid="ignore", divide="ignore"):
+        T_lm = np.where(T0 == T1, T0, (T0 - T1) / np.log(T0 / T1))
+    n_int = np.diff(s, axis=1) * particles / 2
+    per_real = (1 - alpha**2) * gs2.sum(axis=1) / (4 * dim) / np.sum(n_int * T_lm, axis=1)
+    rc, rc_err = obs.mean_err(per_real)
+    am, ae = obs.mean_err(a2.mean(axis=1))
+    a2c = float(obs.bias_corrected_a2(am, dim, particles))
+    return {
+        "a2": float(am),
+        "a2_err": float(ae),
+        "cooling_rate": float(rate),
+        "cooling_rate_err": float(rate_err),
+        "cooling_rate_collisions": float(rc),
+        "cooling_rate_collisions_err": float(rc_err),
+        "cooling_rate_sonine": float(lam * (1 + 3 * a2c / 16) / (1 - a2c / 16)),
+        "a2_bias_corrected": a2c,
+        "a2_hcs_theory": float(theory.a2_hcs(alpha, dim)),
+        "energy_balance": float(np.max(np.abs(
+            (T0 - T1) - (1 - alpha**2) / 4 * gs2 * 2 / (dim * particles)) / T0)),
+        "alpha": alpha, "dim": dim, "particles": particles, "realisations": realisations, "seed": seed,
+        "dtype": dtype, "s_relax": s_relax, "s_measure": s_measure,
+        "candidates": r.candidates, "majorant_violations": r.majorant_violations(),
+        "wall_s": time.perf_counter() - t0,
+    }

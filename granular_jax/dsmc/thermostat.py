@@ -1,0 +1,64 @@
+"""White-noise thermostat: the term (xi^2/2) d^2 f/dv^2 of (1.2), two schemes.
+
+Each velocity component diffuses with variance xi^2 per unit time (so
+dT/dt = xi^2, Eq. (1.7)). Both schemes keep an accumulated variance *level*
+per realisation and, per particle, the level it has already received; a
+particle is brought up to date (receives N(0, level - sig_i) per component)
+only when it is touched: chosen as a collision candidate, or at a
+synchronisation (output, rescale, stage end). A particle that is not touched
+does not interact, so delaying its kicks to its next touch changes nothing in
+distribution: the cost is O(1) per candidate, and nothing at all when xi = 0
+(the engine then compiles a step without noise).
+
+- "lazy" (default, exact for piecewise-constant xi): level(t) = int_0^t xi^2 dt'
+  at the candidate's time.
+- "kicks" (the paper's, Sec. III.B): the level rises by xi^2 Delta t only every
+  N_c = max(1, round(N/1000)) accepted collisions, Delta t the time since the last
+  kick: every particle is kicked by N(0, xi^2 Delta t). Between kicks T falls by
+  about 2 (N_c/N)(1 - alpha^2)/d (the sawtooth). Outputs are taken after all
+  candidates with time <= t_out and the kicks they fired, i.e. at a phase of the
+  sawtooth uniform in [0, N_c) collisions since the last kick.
+
+The paper also removes the centre-of-mass velocity every N/100 collisions.
+Collisions depend on relative velocities only and kicks add, so relative
+velocities at every time are the same with or without that removal: the
+engine removes it at every synchronisation (and moments are taken about the
+centre of mass), which is the same dynamics.
+"""
+
+from __future__ import annotations
+
+import jax.numpy as jnp
+
+from . import rng
+
+__all__ = ["level_at", "kick_every", "flush"]
+
+# Lanes 0..15 of a counter belong to the collision step; a flush uses 16 + (particle, component).
+FLUSH_LANE0 = 16
+
+
+def kick_every(particles: int) -> int:
+    """N_c = max(1, round(N / 1000)) of the paper."""
+    return max(1, int(round(particles / 1000)))
+
+
+def level_at(state, xi2, t, scheme: str):
+    """Noise level that applies at internal time t (per realisation)."""
+    if scheme == "lazy":
+        return state.sig_base + xi2 * (t - state.t_base)
+    return state.sig_base
+
+
+def flush(v, sig_i, level, key, counter):
+    """Bring every particle to `level` (R,): v += sqrt(level - sig_i) N(0, 1) per component."""
+    R, N, d = v.shape
+    dt = v.dtype.type
+    n = N * d
+    npair = (n + 1) // 2
+    lanes = FLUSH_LANE0 + jnp.arange(2 * npair, dtype=jnp.uint32)
+    w = rng.words(key, counter, lanes)  # (R, 2 npair)
+    z0, z1 = rng.normal_pairs(w[:, :npair], w[:, npair:], dt)
+    z = jnp.concatenate([z0, z1], axis=1)[:, :n].reshape(R, N, d)
+    amp = jnp.sqrt(jnp.maximum(level[:, None] - sig_i, 0))
+    return v + amp[..., None] * z

@@ -1,0 +1,238 @@
+"""Reproduce the paper's DSMC results: Figs. 3, 4, 5 and Table I.
+
+For each alpha: the cooling programme with a free-cooling window (R = 0, the
+paper's xi1 = 0) down to F = T(t_w)/T_s(xi0), each realisation rescaled to
+exactly F at its own crossing (Sec. III.B), then the drive with T_s(xi) = F.
+The DSMC hump beta - 1 is drawn beside
+
+- the raw theory (2.13) with a2_s (1.10), a2_HCS (eq:a2hcs) and B (eq:B);
+- the improved theory: (2.13) with the fitted B (and, for alpha = 0.8, also
+  the measured a2(t_w) - a2_s, as the paper does);
+
+and B is fitted to the a2 decay (Fig. 4) with `granular_jax.fit` (bootstrap
+errors over realisations). Writes PNGs, `table1.md` and `results.json` into
+--outdir.
+
+    python scripts/reproduce_dsmc.py --quick              # seconds: the default test suite runs this
+    python scripts/reproduce_dsmc.py                      # the documented size (see docs/results.md)
+    python scripts/reproduce_dsmc.py --alphas 0.3 --particles 1024 --realisations 8000
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import os
+import sys
+import time
+
+import numpy as np
+
+PAPER_B_DSMC = {0.0: 1.802, 0.3: 1.920, 0.8: 2.440}  # Table I, first row: shown beside ours, never used
+
+
+def run_alpha(alpha, *, particles, realisations, F, tau_max, outputs, seed, dim=2, outdir=".", dtype="float32",
+              progress=False, window=None, n_bootstrap=200, calibration=None):
+    from granular_jax import dsmc, theory
+    from granular_jax.fit import fit_B_saved_run
+    from granular_jax.programme import kovacs_programme
+
+    prog = kovacs_programme("cooling", 0.0, temperature_change=F, tau_max=tau_max, n_outputs=outputs)
+    path = os.path.join(outdir, f"run_alpha{alpha}.npz")
+    t0 = time.perf_counter()
+    res = dsmc.run_programme(prog, alpha=alpha, dim=dim, particles=particles, realisations=realisations,
+                             key_seed=seed, dtype=dtype, out=path, progress=progress, **(calibration or {}))
+    wall = time.perf_counter() - t0
+    try:
+        fit = fit_B_saved_run(path, window=window, n_bootstrap=n_bootstrap, seed=seed)
+    except ValueError as e:  # too little data for a fit (e.g. --quick at alpha = 0.8): say so, keep the run
+        print(f"alpha = {alpha}: {e}", file=sys.stderr)
+        fit = None
+    a2s_th, a2h_th, B_th = (float(f(alpha, dim)) for f in (theory.a2_steady, theory.a2_hcs, theory.B_explicit))
+    cal = res.meta["calibration"]
+    a2_ini_meas = float(res.a2[0])
+    raw = np.asarray(theory.hump(res.tau, a2h_th, a2s_th, B_th))
+    B_used = fit.B if fit is not None else math.nan
+    improved = np.asarray(theory.hump(res.tau, a2h_th, a2s_th, B_used))
+    improved_da2 = np.asarray(theory.hump(res.tau, a2_ini_meas, cal["a2_steady"], B_used))
+    ex = res.extremum
+    return {
+        "alpha": alpha,
+        "particles": particles,
+        "realisations": realisations,
+        "F": F,
+        "seed": seed,
+        "wall_s": wall,
+        "tau": res.tau.tolist(),
+        "beta_minus_1": res.beta_minus_1.tolist(),
+        "beta_minus_1_err": res.beta_minus_1_err.tolist(),
+        "a2": res.a2.tolist(),
+        "a2_err": res.a2_err.tolist(),
+        "raw_theory": raw.tolist(),
+        "improved_theory": improved.tolist(),
+        "improved_theory_measured_da2": improved_da2.tolist(),
+        "extremum": ex,
+        "signal_to_noise": (abs(ex["beta_minus_1"]) / ex["beta_minus_1_err"]) if ex.get("beta_minus_1_err") else None,
+        "raw_theory_extremum": dict(zip(("tau", "beta_minus_1"), map(float, theory.hump_extremum(a2h_th, a2s_th, B_th)))),
+        "calibration": cal,
+        "A2_ini": res.A2_ini,
+        "A2_ini_err": res.A2_ini_err,
+        "a2_ini_minus_a2_s_measured": a2_ini_meas - cal["a2_steady"],
+        "a2_hcs_minus_a2_s_theory": a2h_th - a2s_th,
+        "B_fit": fit.B if fit else None,
+        "B_fit_err": fit.B_err if fit else None,
+        "B_fit_method": fit.error_method if fit else "fit failed",
+        "a2_steady_fit": fit.a2_steady_fit if fit else None,
+        "a2_steady_fit_err": fit.a2_steady_fit_err if fit else None,
+        "B_exponential": fit.B_exponential if fit else None,
+        "chi2_dof": fit.chi2_dof if fit else None,
+        "window": list(fit.window) if fit else None,
+        "B_eqB": B_th,
+        "B_gmt12": float(theory.B_gmt12(alpha, dim)),
+        "B_paper_dsmc": PAPER_B_DSMC.get(alpha),
+        "run_file": path,
+    }
+
+
+def window_dependence(path, windows, n_bootstrap=100):
+    from granular_jax.fit import fit_B_saved_run
+
+    out = []
+    for w in windows:
+        try:
+            f = fit_B_saved_run(path, window=w, n_bootstrap=n_bootstrap)
+            out.append({"window": list(w), "B": f.B, "B_err": f.B_err, "chi2_dof": f.chi2_dof})
+        except ValueError as e:
+            out.append({"window": list(w), "error": str(e)})
+    return out
+
+
+def plot_humps(results, path):
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, axes = plt.subplots(1, len(results), figsize=(4.6 * len(results), 3.8), layout="constrained", squeeze=False)
+    for ax, r in zip(axes[0], results):
+        tau = np.asarray(r["tau"])
+        ax.errorbar(tau, r["beta_minus_1"], yerr=r["beta_minus_1_err"], fmt="o", ms=3, label="DSMC")
+        ax.plot(tau, r["raw_theory"], "--", label="raw theory (2.13)")
+        if r["B_fit"] is not None:
+            ax.plot(tau, r["improved_theory"], "-", label=f"(2.13), fitted B = {r['B_fit']:.3f}")
+        if r["alpha"] > 0.7071 and r["B_fit"] is not None:
+            ax.plot(tau, r["improved_theory_measured_da2"], ":", label="fitted B and measured $a_2(t_w)-a_2^s$")
+        ax.axhline(0, color="0.6", lw=0.8)
+        sn = r["signal_to_noise"]
+        ax.set_title(f"alpha = {r['alpha']}: N = {r['particles']}, M = {r['realisations']}, S/N = {sn:.1f}" if sn else f"alpha = {r['alpha']}")
+        ax.set_xlabel(r"$\tau - \tau_w$")
+        ax.set_ylabel(r"$\beta - 1$")
+        ax.ticklabel_format(axis="y", style="sci", scilimits=(-2, 2))
+        ax.legend(fontsize=7)
+    fig.savefig(path, dpi=130)
+    plt.close(fig)
+
+
+def plot_a2_decay(r, path):
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import jax.numpy as jnp
+    import matplotlib.pyplot as plt
+
+    from granular_jax.fit import model_a2
+
+    if r["B_fit"] is None:
+        return
+    tau = np.asarray(r["tau"])
+    a2, e = np.asarray(r["a2"]), np.asarray(r["a2_err"])
+    fitted = np.asarray(model_a2(jnp.asarray([r["B_fit"], r["a2_steady_fit"]]), jnp.asarray(tau), a2[0]))
+    fig, ax = plt.subplots(figsize=(5.5, 4), layout="constrained")
+    ax.errorbar(tau, a2, yerr=e, fmt="o", ms=3, label="DSMC")
+    ax.plot(tau, fitted, "-", label=f"(1.17) fit: B = {r['B_fit']:.3f} ± {r['B_fit_err']:.3f}")
+    ax.axhline(r["calibration"]["a2_steady"], ls="--", c="0.5", label=f"calibrated $a_2^s$ = {r['calibration']['a2_steady']:.4f}")
+    ax.axvspan(*r["window"], color="0.9", zorder=0, label="fit window")
+    ax.set_xlabel(r"$\tau - \tau_w$")
+    ax.set_ylabel("$a_2$")
+    ax.set_title(f"Fig. 4: kurtosis decay, alpha = {r['alpha']}")
+    ax.legend(fontsize=8)
+    ins = ax.inset_axes([0.55, 0.35, 0.4, 0.3])
+    d = a2 - r["a2_steady_fit"]
+    ok = d > 2 * e
+    ins.semilogy(tau[ok], d[ok], "o", ms=2)
+    ins.semilogy(tau, np.abs(fitted - r["a2_steady_fit"]), "-")
+    ins.set_xlabel(r"$\tau-\tau_w$", fontsize=7)
+    ins.tick_params(labelsize=6)
+    fig.savefig(path, dpi=130)
+    plt.close(fig)
+
+
+def table1_markdown(results):
+    lines = [
+        "| alpha | B from DSMC (here) | B from DSMC (paper) | B from (1.15) | B from (eq:B) | (here - paper) / sigma | N x M |",
+        "|---|---|---|---|---|---|---|",
+    ]
+    for r in results:
+        p = r["B_paper_dsmc"]
+        if r["B_fit"] is None:
+            lines.append(f"| {r['alpha']} | fit failed | {p} | {r['B_gmt12']:.3f} | {r['B_eqB']:.3f} | | {r['particles']} x {r['realisations']} |")
+            continue
+        pull = f"{(r['B_fit'] - p) / r['B_fit_err']:+.1f}" if p is not None else ""
+        lines.append(
+            f"| {r['alpha']} | {r['B_fit']:.3f} ± {r['B_fit_err']:.3f} | {p if p is not None else ''} | {r['B_gmt12']:.3f} | "
+            f"{r['B_eqB']:.3f} | {pull} | {r['particles']} x {r['realisations']} |"
+        )
+    return "\n".join(lines) + "\n"
+
+
+def main(argv=None):
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--alphas", type=float, nargs="+", default=[0.0, 0.3, 0.8])
+    ap.add_argument("--particles", type=int, default=1024)
+    ap.add_argument("--realisations", type=int, default=4096)
+    ap.add_argument("--temperature-change", type=float, default=0.01, help="F of the free-cooling window (default 0.01)")
+    ap.add_argument("--tau-max", type=float, default=1.5)
+    ap.add_argument("--outputs", type=int, default=61)
+    ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--dtype", default="float32")
+    ap.add_argument("--outdir", default="docs/results")
+    ap.add_argument("--quick", action="store_true", help="tiny size (the tests run this)")
+    ap.add_argument("--progress", action="store_true")
+    args = ap.parse_args(argv)
+    if args.quick:
+        args.particles, args.realisations, args.outputs, args.tau_max = 64, 64, 16, 1.0
+    os.makedirs(args.outdir, exist_ok=True)
+    results = []
+    for a in args.alphas:
+        r = run_alpha(a, particles=args.particles, realisations=args.realisations, F=args.temperature_change,
+                      tau_max=args.tau_max, outputs=args.outputs, seed=args.seed, outdir=args.outdir,
+                      dtype=args.dtype, progress=args.progress, n_bootstrap=50 if args.quick else 200,
+                      calibration={"calibration_realisations": 32, "calibration_tau": 10.0} if args.quick else None)
+        B0 = r["B_eqB"]
+        r["window_dependence"] = [] if args.quick else window_dependence(
+            r["run_file"], [(0.0, 2.0 / (4 * B0)), (0.0, 3.0 / (4 * B0)), (0.0, 4.0 / (4 * B0)), (0.05, 3.0 / (4 * B0))],
+        )
+        results.append(r)
+        print(f"alpha = {a}: B = {r['B_fit']} ± {r['B_fit_err']} (paper DSMC {r['B_paper_dsmc']}), "
+              f"hump {r['extremum']['beta_minus_1']:.3e} ± {r['extremum']['beta_minus_1_err']:.1e} at tau = {r['extremum']['tau']:.3f}, "
+              f"{r['wall_s']:.0f} s", file=sys.stderr)
+    humps = [r for r in results if r["alpha"] < 0.7071]
+    if humps:
+        plot_humps(humps, os.path.join(args.outdir, "fig3_humps.png"))
+    for r in results:
+        if r["alpha"] > 0.7071:
+            plot_humps([r], os.path.join(args.outdir, f"fig5_hump_alpha{r['alpha']}.png"))
+        plot_a2_decay(r, os.path.join(args.outdir, f"fig4_a2_decay_alpha{r['alpha']}.png"))
+    with open(os.path.join(args.outdir, "table1.md"), "w") as f:
+        f.write(table1_markdown(results))
+    from granular_jax.result import to_json_value
+
+    with open(os.path.join(args.outdir, "results.json"), "w") as f:
+        json.dump(to_json_value({"argv": sys.argv[1:] if argv is None else argv, "results": results}), f, indent=1, allow_nan=False)
+    print(table1_markdown(results))
+    return results
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,83 @@
+"""DSMC collision kernel, majorant, random streams and input checks (fast)."""
+
+import math
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+from granular_jax.dsmc import collisions, rng
+from granular_jax.dsmc.validate import check_settings
+
+
+@pytest.mark.parametrize("d", [2, 3])
+def test_one_collision_conserves_momentum_and_removes_the_energy(d):
+    g = np.random.default_rng(3)
+    for alpha in (0.0, 0.3, 0.8, 1.0):
+        vi, vj = g.standard_normal(d), g.standard_normal(d)
+        gh = (vi - vj) / np.linalg.norm(vi - vj)
+        s, cos_t = collisions.impact_direction(jnp.asarray(gh), jnp.asarray(g.random(d - 1)))
+        s = np.asarray(s)
+        assert abs(np.linalg.norm(s) - 1) < 1e-6
+        assert float(cos_t) >= 0 and abs(float(cos_t) - gh @ s) < 1e-6
+        a, b = collisions.collide(jnp.asarray(vi), jnp.asarray(vj), jnp.asarray(s), alpha)
+        a, b = np.asarray(a), np.asarray(b)
+        np.testing.assert_allclose(a + b, vi + vj, atol=1e-12)
+        lost = 0.5 * (vi @ vi + vj @ vj - a @ a - b @ b)
+        gs = (vi - vj) @ s
+        np.testing.assert_allclose(lost, (1 - alpha**2) / 4 * gs**2, rtol=1e-9, atol=1e-14)
+
+
+@pytest.mark.parametrize("d,mean_cos", [(2, math.pi / 4), (3, 2 / 3)])
+def test_impact_direction_is_weighted_by_cos_theta(d, mean_cos):
+    # density ~ cos(theta) on the hemisphere: <cos> = pi/4 (d = 2), 2/3 (d = 3)
+    M = 200_000
+    g = np.random.default_rng(0)
+    gh = jnp.tile(jnp.eye(d)[:1], (M, 1))
+    _, c = jax.vmap(collisions.impact_direction)(gh, jnp.asarray(g.random((M, d - 1))))
+    c = np.asarray(c)
+    se = c.std() / math.sqrt(M)
+    assert abs(c.mean() - mean_cos) < 5 * se
+
+
+def test_beta1():
+    assert collisions.beta1(2) == pytest.approx(2.0)
+    assert collisions.beta1(3) == pytest.approx(math.pi)
+
+
+def test_mulhi_exact_and_words_uniform():
+    a = np.random.default_rng(1).integers(0, 2**32, 10_000, dtype=np.uint64)
+    for b in (2, 1023, 1024, 65537, 2**31 + 7):
+        want = (a * np.uint64(b)) >> np.uint64(32)
+        got = np.asarray(rng.mulhi(jnp.asarray(a.astype(np.uint32)), b))
+        np.testing.assert_array_equal(got, want.astype(np.uint32))
+    key = rng.realisation_keys(0, 0, 64)
+    w = rng.words(key, jnp.arange(64, dtype=jnp.uint32), jnp.arange(64, dtype=jnp.uint32))
+    u = np.asarray(rng.uniform(w, np.float32)).ravel()
+    assert abs(u.mean() - 0.5) < 5 * math.sqrt(1 / 12 / u.size)
+    assert abs(np.corrcoef(u[:-1], u[1:])[0, 1]) < 5 / math.sqrt(u.size)
+    # keys: realisation r's key does not depend on how many are made
+    np.testing.assert_array_equal(np.asarray(rng.realisation_keys(5, 0, 3)), np.asarray(rng.realisation_keys(5, 0, 12))[:3])
+
+
+@pytest.mark.parametrize(
+    "kw",
+    [
+        dict(particles=1),
+        dict(realisations=0),
+        dict(alpha=float("nan")),
+        dict(alpha=1.2),
+        dict(alpha=-0.1),
+        dict(dim=4),
+        dict(dtype="float16"),
+        dict(scheme="euler"),
+    ],
+)
+def test_bad_settings_raise_one_line(kw):
+    base = dict(alpha=0.3, dim=2, particles=16, realisations=4)
+    base.update(kw)
+    with pytest.raises(ValueError) as e:
+        check_settings(**base)
+    assert "\n" not in str(e.value)
+    assert any(k.replace("_", "") in str(e.value).replace("_", "") for k in kw)

@@ -1,0 +1,186 @@
+"""DSMC driving programmes: reproducibility, compile counts, save/load, the Kovacs hump (small)."""
+
+import math
+
+import numpy as np
+import pytest
+
+from granular_jax import theory
+from granular_jax.dsmc import engine, io, run_programme
+from granular_jax.dsmc.run import execute
+from granular_jax.dsmc.runner import Runner
+from granular_jax.programme import (
+    Drive,
+    Duration,
+    Maxwellian,
+    Programme,
+    ProgrammeError,
+    RescaleTo,
+    SavedState,
+    Stage,
+    SteadyState,
+    TemperatureCrossing,
+    kovacs_programme,
+)
+
+CAL = {"c": 0.72, "c_err": 0.0, "a2_steady": 0.06, "a2_steady_err": 0.0}  # a fixed "calibration" for mechanics tests
+
+
+def _crossing_programme():
+    return Programme(
+        SteadyState(T_s=1.0, relax_tau=0.5),
+        (
+            Stage(Drive(0.2), TemperatureCrossing(0.6), action=RescaleTo(0.6), name="window"),
+            Stage(Drive(0.6), Duration(tau=0.3), outputs=(0.0, 0.1, 0.2, 0.3), name="final"),
+        ),
+    )
+
+
+def _records(prog, R, chunk=20000, seed=4, scheme="lazy"):
+    r = Runner(alpha=0.3, dim=2, particles=32, realisations=R, seed=seed, chunk=chunk, progress=False, scheme=scheme)
+    return execute(prog, r, CAL["c"])
+
+
+@pytest.mark.parametrize("scheme", ["lazy", "kicks"])
+def test_reproducible_and_independent_of_ensemble_size_and_chunk(scheme):
+    prog = _crossing_programme()
+    k1 = 3
+    a = _records(prog, k1, scheme=scheme)[-1]
+    b = _records(prog, k1, scheme=scheme)[-1]
+    d = _records(prog, k1, chunk=97, scheme=scheme)[-1]
+    for key in ("T", "a2", "s"):
+        np.testing.assert_array_equal(a[key], b[key])  # same seed twice
+        np.testing.assert_array_equal(a[key], d[key])  # chunk size
+    if scheme == "lazy":  # (one scheme suffices here: the loop code is shared; saves compiles)
+        c = _records(prog, 4 * k1, scheme=scheme)[-1]
+        for key in ("T", "a2", "s"):
+            np.testing.assert_array_equal(a[key], c[key][:k1])  # k+1 vs 4(k+1) realisations
+    # every realisation starts the final stage exactly at T = 0.6 (rescaled at its own crossing)
+    np.testing.assert_allclose(a["T"][:, 0], 0.6, rtol=1e-6)  # float32 rounding of the re-measured T
+    e = _records(prog, k1, seed=5, scheme=scheme)[-1]
+    assert not np.array_equal(a["T"], e["T"])
+
+
+def test_changing_alpha_xi_or_seed_does_not_retrace():
+    def go(alpha, xi2, seed):
+        r = Runner(alpha=alpha, dim=2, particles=24, realisations=5, seed=seed, progress=False)
+        r.init_velocities()
+        r.set_drive(xi2)
+        r.start_stage()
+        r.run_until(0.2)
+        r.sync(0.2)
+
+    go(0.3, 1.0, 0)
+    n_adv, n_sync = engine.TRACE_COUNT["advance"], engine.TRACE_COUNT["synchronise"]
+    go(0.5, 2.0, 1)
+    go(0.9, 0.3, 7)
+    assert engine.TRACE_COUNT["advance"] == n_adv
+    assert engine.TRACE_COUNT["synchronise"] == n_sync
+
+
+def test_save_load_and_saved_state(tmp_path):
+    prog = Programme(Maxwellian(1.0), (Stage(Drive(1.0), Duration(t=0.2), outputs=(0.0, 0.1, 0.2), output_unit="t"),))
+    f = tmp_path / "run.npz"
+    res = run_programme(prog, alpha=0.5, dim=2, particles=16, realisations=6, key_seed=2, calibration=CAL, out=f,
+                        progress=False)
+    run = io.load_run(f)
+    h = run["header"]
+    assert h["format"] == io.FORMAT and h["settings"]["particles"] == 16 and h["calibration"]["c"] == CAL["c"]
+    assert run["stage0_T"].shape == (6, 3) and run["final_velocities"].shape == (6, 16, 2)
+    np.testing.assert_allclose(run["stage0_T"].mean(axis=0), res.T, rtol=1e-12)
+    # read back as an initial state
+    prog2 = Programme(SavedState(str(f)), (Stage(Drive(1.0), Duration(t=0.0), outputs=(0.0,), output_unit="t"),))
+    res2 = run_programme(prog2, alpha=0.5, dim=2, particles=16, realisations=6, calibration=CAL, progress=False)
+    v = run["final_velocities"]
+    T_saved = np.mean(np.sum((v - v.mean(axis=1, keepdims=True)) ** 2, axis=-1), axis=1) / 2
+    np.testing.assert_allclose(res2.T[0], T_saved.mean(), rtol=1e-5)
+    with pytest.raises(ValueError):
+        run_programme(prog2, alpha=0.5, dim=2, particles=17, realisations=6, calibration=CAL, progress=False)
+
+
+def test_bad_programmes_raise():
+    with pytest.raises(ValueError):
+        run_programme(kovacs_programme("cooling", 0.0, temperature_change=0.5), alpha=1.0, dim=2, particles=8,
+                      realisations=2, progress=False)
+    with pytest.raises(ValueError):
+        run_programme(kovacs_programme("cooling", 0.0, temperature_change=0.5), alpha=0.3, dim=5, particles=8,
+                      realisations=2, calibration=CAL, progress=False)
+    never = Programme(Maxwellian(1.0), (Stage(Drive(2.0), TemperatureCrossing(0.5)),))
+    with pytest.raises(ProgrammeError):
+        run_programme(never, alpha=0.3, dim=2, particles=8, realisations=2, calibration=CAL, progress=False)
+    with pytest.raises(ProgrammeError):
+        Stage(Drive(1.0), Duration(t=1.0), outputs=(0.2, 0.1))
+    with pytest.raises(ProgrammeError):
+        Drive(-1.0)
+
+
+@pytest.fixture(scope="module")
+def small_cal():
+    from granular_jax.dsmc import calibrate
+
+    return calibrate(alpha=0.3, dim=2, particles=256, realisations=64, tau=20.0, cache=False)
+
+
+def _hump(protocol, R, F, N=256, tau_max=1.5, cal=None, seed=1, relax_tau=3.0, n_outputs=31):
+    Rr = 0.0 if protocol == "cooling" else math.inf
+    p = kovacs_programme(protocol, Rr, temperature_change=F, tau_max=tau_max, n_outputs=n_outputs,
+                         relax_tau=relax_tau)
+    return run_programme(p, alpha=0.3, dim=2, particles=N, realisations=R, key_seed=seed, calibration=cal,
+                         progress=False)
+
+
+def test_kovacs_hump_small(small_cal, tmp_path):
+    # alpha = 0.3, d = 2, from the steady state, F = 0.01 (cooling). Theory (2.13): beta - 1 ~ +1.3e-3
+    # near tau ~ 0.2. At these sizes (N R = 2.6e5) one point of beta - 1 has an error ~1e-3, the size of
+    # the hump, and so does the fitted extremum, so the sign cannot be resolved here; the small version
+    # checks the pipeline and that the linear projection of beta - 1 on the theory's shape h(s) of
+    # (eq:factorized3), A = sum h y / sum h^2 (theory: a2_HCS - a2_s ~ 0.09), agrees with the theory
+    # within 3 jackknife standard errors (~0.065). The slow test requires the sign at 5 sigma.
+    f = tmp_path / "hump.npz"
+    p = kovacs_programme("cooling", 0.0, temperature_change=0.01, tau_max=1.0, n_outputs=21, relax_tau=2.0)
+    res = run_programme(p, alpha=0.3, dim=2, particles=256, realisations=1000, key_seed=1, calibration=small_cal,
+                        progress=False, out=f)
+    run = io.load_run(f)
+    T = run["stage2_T"]  # (R, K): stages are relax, window, final
+    h = np.asarray(theory.hump_shape(res.tau, theory.B_explicit(0.3, 2)))
+    R = T.shape[0]
+    S = T.sum(axis=0)
+
+    def amp(Tmean):
+        y = np.sqrt(0.01 / Tmean) - 1
+        return np.sum(h * y) / np.sum(h * h)
+
+    A = amp(S / R)
+    loo = np.array([amp((S - T[r]) / (R - 1)) for r in range(R)])
+    A_err = np.sqrt((R - 1) / R * np.sum((loo - loo.mean()) ** 2))
+    a2_ini, a2_s = 0.152, small_cal["a2_steady"]
+    assert abs(A - (a2_ini - a2_s)) < 3 * A_err, (A, A_err, "theory", a2_ini - a2_s)
+    assert A_err < 0.1
+    assert res.extremum["tau"] is not None and np.isfinite(res.extremum["beta_minus_1"])
+    np.testing.assert_allclose(res.beta_minus_1[0], 0.0, atol=1e-6)  # every realisation rescaled to F
+    assert res.A2_ini > 1.5  # a2 at t_w is near a2_HCS / a2_s = 2.3
+    # the reported a2 does not jump at the rescaling: it starts at a2_HCS
+    assert abs(res.a2[0] - 0.152) < 0.03
+
+
+@pytest.mark.slow
+def test_kovacs_hump_signal_to_noise():
+    # ~15 minutes on 2 cores. Sizes from the measured noise: at N = 512 the fitted extremum has a total
+    # error of ~1.2e-4 with 32000 realisations (cooling) and ~2.1e-4 with 16000 (heating, not rescaled
+    # at t_w), so 32000 and 64000 give signal/noise ~8 and ~6.
+    from granular_jax.dsmc import calibrate
+
+    cal = calibrate(alpha=0.3, dim=2, particles=512, realisations=1536, tau=50.0)
+    res = _hump("cooling", 32000, 0.01, N=512, cal=cal, seed=2)
+    ex = res.extremum
+    print("cooling", ex, res.A2_ini, res.A2_ini_err)
+    assert ex["beta_minus_1"] > 5 * ex["beta_minus_1_err"], ex
+    assert 0.5e-3 < ex["beta_minus_1"] < 2e-3 and 0.05 < ex["tau"] < 0.5  # theory: +1.24e-3 at 0.21
+    heat = _hump("heating", 64000, 4.0, N=512, cal=cal, seed=2)
+    print("heating", heat.extremum)
+    assert heat.extremum["beta_minus_1"] < -5 * heat.extremum["beta_minus_1_err"]  # theory: -0.87e-3
+    # after t_w, beta - 1 returns to 0 within its error at long times (tau > 1.2: theory tail < 1e-4)
+    for r_ in (res, heat):
+        late = r_.tau > 1.2
+        chi2 = np.mean((r_.beta_minus_1[late] / r_.beta_minus_1_err[late]) ** 2)
+        assert chi2 < 4.0, chi2  # points are correlated: a mean chi^2 of a few is still "within errors"
