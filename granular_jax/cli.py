@@ -249,6 +249,35 @@ def _fit_b_text(d):
     ]
 
 
+# --- plot ---------------------------------------------------------------------
+
+
+def _plot(args):
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    from . import plots
+    from .sweep import load_sweep
+
+    ds = load_sweep(args.file)
+    if args.kind == "humps":
+        fig = plots.plot_sweep_humps(ds)
+    elif args.kind == "extrema":
+        fig = plots.plot_sweep_extrema(ds)
+    elif args.kind == "A2-map":
+        fig = plots.plot_A2_map(ds)
+    else:
+        fits = plots.B_fits_of_sweep(ds)
+        if not fits:
+            raise CLIError("no point of this sweep has a2 error bars to fit B to (B needs a dsmc sweep)")
+        fig = plots.plot_B_vs_alpha(fits, dim=int(ds.attrs.get("dim", 2)))
+    fig.savefig(args.out, dpi=130)
+    plt.close(fig)
+    return {"plot": args.out, "kind": args.kind, "points": int(ds.sizes["point"])}
+
+
 def _add_programme_options(k):
     k.add_argument("--protocol", choices=("cooling", "heating"), default="cooling")
     k.add_argument(
@@ -322,6 +351,13 @@ def build_parser():
     sw.add_argument("--workers", type=int, default=2, help="local Dask cluster size (default 2)")
     sw.add_argument("--json", action="store_true")
     sw.set_defaults(func=_sweep, text=_sweep_text)
+
+    pl = sub.add_parser("plot", help="plot a saved sweep: hump families, extrema, A2(t_w) map, B against alpha")
+    pl.add_argument("file", help="a sweep folder or its sweep.nc")
+    pl.add_argument("--kind", choices=("humps", "extrema", "A2-map", "B"), default="humps")
+    pl.add_argument("--out", required=True, metavar="FILE", help="image file to write (png, pdf, svg)")
+    pl.add_argument("--json", action="store_true")
+    pl.set_defaults(func=_plot, text=lambda r: [f"{r['kind']} plot of {r['points']} points written to {r['plot']}"])
     return p
 
 
@@ -356,7 +392,7 @@ def main(argv=None):
                 raise CLIError(f"outputs must be >= 2, got {args.outputs}")
         result = args.func(args)
         _emit(result, getattr(args, "json", False), getattr(args, "text", lambda r: [json.dumps(r)]))
-    except (ProgrammeError, CLIError, ValueError) as e:
+    except (ProgrammeError, CLIError, ValueError, OSError) as e:
         msg = str(e).strip().splitlines()[0] if str(e).strip() else type(e).__name__
         sys.stderr.write(f"granular-jax {args.command}: error: {msg}\n")
         return 2

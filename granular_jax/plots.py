@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-__all__ = ["plot_hump", "save_hump_plot"]
+__all__ = ["plot_hump", "save_hump_plot", "plot_sweep_humps", "plot_sweep_extrema", "plot_A2_map", "plot_B_vs_alpha", "B_fits_of_sweep"]
 
 
 def plot_hump(results, ax=None, labels=None):
@@ -45,3 +45,124 @@ def save_hump_plot(results, path, labels=None):
 
     plt.close(fig)
     return path
+
+
+# --- saved sweeps (granular_jax.sweep) -------------------------------------------
+
+
+def _fig(ax, size=(6, 4)):
+    import matplotlib
+
+    matplotlib.use("Agg", force=False)
+    import matplotlib.pyplot as plt
+
+    if ax is None:
+        fig, ax = plt.subplots(figsize=size, layout="constrained")
+    return ax.figure, ax
+
+
+def _label(ds, i):
+    parts = [f"alpha={float(ds['alpha'][i]):g}", f"R={float(ds['temperature_ratio'][i]):g}",
+             f"{ds.attrs.get('window', 'window')}={float(ds['window_value'][i]):g}"]
+    if int(ds["particles"][i]):
+        parts.append(f"N={int(ds['particles'][i])}, M={int(ds['realisations'][i])}")
+    return ", ".join(parts)
+
+
+def plot_sweep_humps(ds, ax=None):
+    """The family of humps beta - 1 (tau) of a sweep, one curve per point that succeeded."""
+    import numpy as np
+
+    fig, ax = _fig(ax)
+    tau = ds["tau"].values
+    for i in range(ds.sizes["point"]):
+        if str(ds["status"].values[i]) != "ok":
+            continue
+        y, e = ds["beta_minus_1"].values[i], ds["beta_minus_1_err"].values[i]
+        if np.all(np.isnan(e)):
+            ax.plot(tau, y, "-", label=_label(ds, i))
+        else:
+            ax.errorbar(tau, y, yerr=e, fmt="o-", ms=2, lw=0.8, label=_label(ds, i))
+    ax.axhline(0, color="0.6", lw=0.8)
+    ax.set_xlabel(r"$\tau - \tau_w$")
+    ax.set_ylabel(r"$\beta - 1$")
+    ax.set_title(f"{ds.attrs.get('engine')} sweep, {ds.attrs.get('protocol')} programme")
+    ax.legend(fontsize=6)
+    ax.ticklabel_format(axis="y", style="sci", scilimits=(-2, 2))
+    return fig
+
+
+def plot_sweep_extrema(ds, ax=None):
+    """The hump's extremum against alpha (the sign flips at alpha_c, Table II)."""
+    import numpy as np
+
+    from .theory import ALPHA_C
+
+    fig, ax = _fig(ax)
+    ok = ds["status"].values.astype(str) == "ok"
+    a, y, e = ds["alpha"].values[ok], ds["extremum_beta_minus_1"].values[ok], ds["extremum_beta_minus_1_err"].values[ok]
+    if np.all(np.isnan(e)):
+        ax.plot(a, y, "o")
+    else:
+        ax.errorbar(a, y, yerr=e, fmt="o")
+    ax.axvline(ALPHA_C, ls=":", c="k", label=r"$\alpha_c$")
+    ax.axhline(0, color="0.6", lw=0.8)
+    ax.set_xlabel(r"$\alpha$")
+    ax.set_ylabel(r"extremum of $\beta - 1$")
+    ax.legend()
+    return fig
+
+
+def plot_A2_map(ds, ax=None):
+    """A2(t_w) over alpha and the window parameter of a sweep (Figs. 6-8 as a map)."""
+    import numpy as np
+
+    fig, ax = _fig(ax)
+    ok = ds["status"].values.astype(str) == "ok"
+    sc = ax.scatter(ds["alpha"].values[ok], ds["window_value"].values[ok], c=ds["A2_ini"].values[ok], s=60, cmap="viridis")
+    fig.colorbar(sc, ax=ax, label=r"$A_2(t_w)$")
+    ax.set_xlabel(r"$\alpha$")
+    ax.set_ylabel(ds.attrs.get("window", "window"))
+    if np.all(ds["window_value"].values[ok] > 0):
+        ax.set_yscale("log")
+    return fig
+
+
+def plot_B_vs_alpha(fits, ax=None, dim=2):
+    """Fitted B (dicts or BFit with alpha, B, B_err) beside (eq:B) and (1.15)."""
+    import numpy as np
+
+    from . import theory
+
+    fig, ax = _fig(ax)
+    rows = [f if isinstance(f, dict) else {**f.meta, "B": f.B, "B_err": f.B_err} for f in fits]
+    a = np.asarray([r["alpha"] for r in rows])
+    ax.errorbar(a, [r["B"] for r in rows], yerr=[r["B_err"] for r in rows], fmt="o", label="fitted (DSMC)")
+    grid = np.linspace(0, 0.95, 200)
+    ax.plot(grid, theory.B_explicit(grid, dim), "-", label="(eq:B)")
+    ax.plot(grid, theory.B_gmt12(grid, dim), "--", label="(1.15)")
+    ax.set_ylim(0, max(6, 1.2 * max(r["B"] for r in rows)))
+    ax.set_xlabel(r"$\alpha$")
+    ax.set_ylabel("B")
+    ax.legend()
+    return fig
+
+
+def B_fits_of_sweep(ds, window=None):
+    """Fit B to each DSMC point's mean a2 decay (Jacobian errors: points taken as independent)."""
+    import numpy as np
+
+    from .fit import fit_B
+
+    out = []
+    for i in range(ds.sizes["point"]):
+        e = ds["a2_err"].values[i]
+        if str(ds["status"].values[i]) != "ok" or np.any(~np.isfinite(e)) or np.any(e <= 0):
+            continue
+        try:
+            f = fit_B(ds["tau"].values, ds["a2"].values[i], e, alpha=float(ds["alpha"][i]), dim=int(ds.attrs.get("dim", 2)),
+                      window=window)
+        except ValueError:
+            continue
+        out.append({"alpha": float(ds["alpha"][i]), "B": f.B, "B_err": f.B_err, "point": i})
+    return out

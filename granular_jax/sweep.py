@@ -56,6 +56,8 @@ class SweepSpec:
     outputs: int = 61
     seed: int = 0
     dtype: str = "float32"
+    calibration_realisations: int | None = None  # DSMC: size of the T_s calibration run (engine default if None)
+    calibration_tau: float | None = None
 
     def __post_init__(self):
         if self.engine not in ("theory", "sonine", "dsmc"):
@@ -98,6 +100,8 @@ class SweepSpec:
                 "outputs": int(self.outputs),
                 "seed": int(self.seed),
                 "dtype": self.dtype,
+                "calibration_realisations": self.calibration_realisations,
+                "calibration_tau": self.calibration_tau,
             }
 
 
@@ -129,6 +133,8 @@ def evaluate_point(point: dict) -> dict:
             res = dsmc.run_programme(
                 prog, alpha=point["alpha"], dim=point["dim"], particles=point["particles"],
                 realisations=point["realisations"], key_seed=point["seed"], dtype=point["dtype"],
+                calibration_realisations=point.get("calibration_realisations"),
+                calibration_tau=point.get("calibration_tau"), progress=False,
             )
         else:
             res = run_programme(prog, alpha=point["alpha"], dim=point["dim"], engine=point["engine"])

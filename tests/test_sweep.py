@@ -66,6 +66,18 @@ def test_three_alphas_with_the_deterministic_engines(tmp_path):
         assert list(s) == [1, 1, -1]  # Table II: the sign flips across alpha_c
 
 
+def test_three_alphas_with_dsmc_at_tiny_size(tmp_path):
+    spec = SweepSpec(engine="dsmc", alphas=(0.0, 0.3, 0.8), temperature_changes=(0.1,), particles=(16,), realisations=(8,),
+                     tau_max=1.0, outputs=6, calibration_realisations=8, calibration_tau=2.0)
+    ds = run_sweep(spec, str(tmp_path / "dsmc"), progress=False)
+    assert list(ds["status"].values) == ["ok"] * 3, list(ds["error"].values)
+    assert np.all(np.isfinite(ds["beta_minus_1_err"].values[:, 1:]))  # DSMC carries error bars
+    assert list(ds["particles"].values) == [16] * 3
+    # same seed, same numbers: rerunning into a new folder reproduces the sweep exactly
+    again = run_sweep(spec, str(tmp_path / "dsmc2"), progress=False)
+    np.testing.assert_array_equal(ds["beta_minus_1"].values, again["beta_minus_1"].values)
+
+
 def test_corrupted_or_foreign_files_give_clear_errors(tmp_path):
     spec = SweepSpec(engine="theory", alphas=(0.3,), temperature_changes=(0.01,), tau_max=2.0, outputs=21)
     folder = tmp_path / "s"
@@ -97,3 +109,18 @@ def test_dask_local_cluster_equals_serial(tmp_path):
     serial = run_sweep(spec, str(tmp_path / "serial"), progress=False)
     dask = run_sweep(spec, str(tmp_path / "dask"), scheduler="dask", n_workers=2, progress=False)
     _same(serial, dask)
+
+
+def test_plots_of_saved_sweeps(tmp_path, capsys):
+    from granular_jax.cli import main
+
+    spec = SweepSpec(engine="theory", alphas=(0.0, 0.3, 0.8), temperature_changes=(0.01, 0.1), tau_max=2.0, outputs=21)
+    run_sweep(spec, str(tmp_path / "s"), progress=False)
+    for kind in ("humps", "extrema", "A2-map"):
+        out = tmp_path / f"{kind}.png"
+        assert main(["plot", str(tmp_path / "s"), "--kind", kind, "--out", str(out)]) == 0
+        assert out.stat().st_size > 1000
+    # B needs error bars: a deterministic sweep is refused in one line
+    assert main(["plot", str(tmp_path / "s"), "--kind", "B", "--out", str(tmp_path / "b.png")]) == 2
+    assert "dsmc sweep" in capsys.readouterr().err
+    assert main(["plot", str(tmp_path / "nope"), "--out", str(tmp_path / "x.png")]) == 2
