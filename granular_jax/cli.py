@@ -313,6 +313,9 @@ def build_parser():
 
     dsmc_commands.add_dsmc_options(k)
     dsmc_commands.register(sub)
+    from .dsmc import bench as dsmc_bench
+
+    dsmc_bench.register(sub)
     k.set_defaults(func=_kovacs, text=_kovacs_text)
 
     fb = sub.add_parser("fit-b", help="fit B (and a2_s) to the kurtosis decay after t_w of a DSMC run")

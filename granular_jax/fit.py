@@ -67,7 +67,8 @@ def loss(params, tau, a2, a2_err, a2_ini, fit_a2_ini=False):
 
 
 def _solve_one(params0, tau, a2, err, a2_ini, fit_a2_ini: bool):
-    solver = optx.LevenbergMarquardt(rtol=1e-10, atol=1e-12)
+    # B to 1e-6 relative is far below any statistical error; tighter stalls on the ODE's own rounding.
+    solver = optx.LevenbergMarquardt(rtol=1e-6, atol=1e-9)
     sol = optx.least_squares(
         _residuals, solver, params0, args=(tau, a2, err, a2_ini, fit_a2_ini), max_steps=256, throw=False,
         # Jacobians by JVP (diffrax.ForwardMode): 2-3 parameters, tens of points.

@@ -67,3 +67,23 @@ def test_kovacs_from_args_honours_out(tmp_path, monkeypatch):
     run = io.load_run(f)
     assert run["header"]["settings"]["realisations"] == 3
     assert math.isfinite(run["header"]["result"]["tau"][-1])
+
+
+def test_dsmc_kovacs_json_has_every_key_of_the_sonine_engine(capsys, monkeypatch):
+    from granular_jax.cli import main
+
+    monkeypatch.setenv("GRANULAR_JAX_CACHE", "")
+    common = "kovacs --alpha 0.3 --dim 2 --protocol cooling --temperature-ratio 0 --temperature-change 0.5 " \
+             "--tau-max 0.2 --outputs 5 --json"
+    keys = {}
+    for engine, extra in (("sonine", ""), ("dsmc", " --particles 16 --realisations 4 --calibration-realisations 4 "
+                                                    "--calibration-tau 1 --no-progress")):
+        assert main((common + f" --engine {engine}" + extra).split()) == 0
+        keys[engine] = json.loads(capsys.readouterr().out)
+    s, d = keys["sonine"], keys["dsmc"]
+    assert set(s) - set(d) == set(), set(s) - set(d)
+    assert set(s["extremum"]) <= set(d["extremum"])
+    assert d["T_final_drive"] == d["T_s_final"] == 0.5 and d["B"] is None
+    assert d["t_w"] > 0 and d["t_w_std"] >= 0 and math.isfinite(d["a2_ini"])
+    assert d["a2_steady"] == d["calibration"]["a2_steady"]
+    assert d["A2_ini_raw"] == pytest.approx(d["a2_ini"] / d["a2_steady"])

@@ -81,3 +81,25 @@ def test_bad_settings_raise_one_line(kw):
         check_settings(**base)
     assert "\n" not in str(e.value)
     assert any(k.replace("_", "") in str(e.value).replace("_", "") for k in kw)
+
+
+def test_float32_clock_is_k_times_dt_after_many_candidates():
+    # The clock is t_ref + k dt with k an integer count (not a running float32 sum, which drifted by
+    # 8.7e-4 relative after 3e5 candidates at N = 4096). A large majorant: no violations, so t_ref = 0.
+    from granular_jax.dsmc import engine
+    from granular_jax.dsmc.runner import Runner, time_per_candidate
+
+    N, R, G = 4096, 2, 50.0
+    r = Runner(alpha=0.3, dim=2, particles=N, realisations=R, seed=3, progress=False, chunk=100000)
+    r.init_velocities("maxwellian", T=1.0)
+    dt = time_per_candidate(np.float32(G), N, 2)
+    r.state = engine.eqx_replace(r.state, g_max=jnp.full((R,), G, jnp.float32), t=jnp.full((R,), dt, jnp.float32),
+                                 t_ref=jnp.zeros((R,), jnp.float32), k_cand=jnp.ones((R,), jnp.int32))
+    r.set_drive(0.0)
+    r.start_stage()
+    r.run_until(3e5 * dt)
+    assert r.state.t.dtype == jnp.float32
+    assert np.all(np.asarray(r.state.n_viol) == 0)
+    k = np.asarray(r.state.n_cand) + 1  # the next candidate's index
+    assert np.all(k > 2.5e5)
+    np.testing.assert_allclose(np.asarray(r.state.t, float), k * dt, rtol=1e-7)

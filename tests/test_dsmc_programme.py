@@ -163,6 +163,23 @@ def test_kovacs_hump_small(small_cal, tmp_path):
     assert abs(res.a2[0] - 0.152) < 0.03
 
 
+
+def test_kicks_drive_change_matches_lazy():
+    # Cooling Kovacs, R = 0 window, F = 0.1, N = 64, 16 realisations, same seed and calibration for both
+    # schemes. Under "kicks" a synchronisation applies the noise owed since the last kick at the old xi and
+    # restarts the kick clock; before, the first kick after the xi = 0 window charged xi_f^2 x the whole
+    # window (T/F = 1.46 at tau = 0.25 here against 0.97 for lazy). Tolerance: at every output after t_w
+    # |T_kicks - T_lazy| / F < 4 combined standard errors (hypot of the two T_err, ~0.04-0.07).
+    p = kovacs_programme("cooling", 0.0, temperature_change=0.1, tau_max=1.0, n_outputs=5, relax_tau=1.0)
+    res = {s: run_programme(p, alpha=0.3, dim=2, particles=64, realisations=16, key_seed=3, calibration=CAL,
+                            progress=False, scheme=s) for s in ("lazy", "kicks")}
+    Tl, Tk = (np.asarray(res[s].T) / 0.1 for s in ("lazy", "kicks"))
+    el, ek = (np.asarray(res[s].meta["T_err"]) / 0.1 for s in ("lazy", "kicks"))
+    np.testing.assert_allclose(Tk[0], 1.0, rtol=1e-5)
+    diff = np.abs(Tk[1:] - Tl[1:])
+    tol = 4 * np.hypot(el[1:], ek[1:])
+    assert np.all(diff < tol), (Tl, Tk, tol)
+
 @pytest.mark.slow
 def test_kovacs_hump_signal_to_noise():
     # ~15 minutes on 2 cores. Sizes from the measured noise: at N = 512 the fitted extremum has a total
@@ -184,3 +201,35 @@ def test_kovacs_hump_signal_to_noise():
         late = r_.tau > 1.2
         chi2 = np.mean((r_.beta_minus_1[late] / r_.beta_minus_1_err[late]) ** 2)
         assert chi2 < 4.0, chi2  # points are correlated: a mean chi^2 of a few is still "within errors"
+
+
+def test_extremum_fit_outside_the_grid_or_at_its_bound_gives_none():
+    # As dk = k2 - 3 -> 0 the model's s* -> 1/3 whatever the data: with tau_max = 0.2 the CLI used to
+    # return tau = 0.3333, outside the grid. Such fits, and s* outside the grid, now give no extremum.
+    import types
+
+    from granular_jax.dsmc.extremum import fit_extremum, fit_extremum_status
+    from granular_jax.dsmc.run import kovacs_result
+
+    s = np.linspace(0, 0.2, 9)
+    hump = lambda s, k2: 1e-3 * (np.exp(-3 * s) - np.exp(-k2 * s))  # noqa: E731
+    assert fit_extremum_status(s, 1e-3 * s * np.exp(-3 * s))[2] != "ok"  # the bound itself: no convergence
+    assert fit_extremum_status(s, 1e-3 * s * np.exp(-2.5 * s))[2] == "at bound"  # the fit runs to dk -> 0
+    assert fit_extremum_status(s, hump(s, 5.0))[2] == "outside grid"  # s* = 0.255 > 0.2
+    assert all(np.isnan(fit_extremum(s, hump(s, 5.0))))
+    s_ok, _, st = fit_extremum_status(s, hump(s, 40.0))  # s* = 0.070
+    assert st == "ok" and abs(s_ok - np.log(40 / 3) / 37) < 1e-6
+
+    T_s, R = 0.01, 64
+    g = np.random.default_rng(0)
+    y = 1e-3 * s * np.exp(-2.5 * s)
+    T = T_s / (1 + y[None, :]) ** 2 * (1 + 1e-5 * g.standard_normal((R, s.size)))
+    final = {"T_s": T_s, "t": s * 2 / (float(theory.zeta0(0.3, 2)) * math.sqrt(T_s)), "T": T,
+             "a2": np.full((R, s.size), 0.06), "s": np.zeros((R, s.size)), "a2_start": np.full(R, 0.06)}
+    runner = types.SimpleNamespace(alpha=0.3, dim=2, N=256, R=R, seed=0, dtype="float32", scheme="lazy",
+                                   candidates=0, majorant_violations=lambda: 0, interrupted=False)
+    res = kovacs_result(final, kovacs_programme("cooling", 0.0, temperature_change=0.01, tau_max=0.2, n_outputs=9),
+                        runner, CAL, n_boot=10)
+    ex = res.extremum
+    assert ex["tau"] is None and ex["beta_minus_1"] is None and ex["beta_minus_1_err"] is None
+    assert ex["fit_status"] in ("at bound", "outside grid")

@@ -55,8 +55,9 @@ def test_recovers_B_over_many_seeds():
 def test_noise_free_curve_is_recovered_exactly():
     true = np.asarray(fit.model_a2(jnp.array([B_TRUE, A2S_TRUE]), jnp.asarray(TAU), A2_INI))
     f = fit.fit_B(TAU, true, np.full_like(TAU, 1e-4), alpha=0.3, window=(0.0, 0.5))
-    assert f.B == pytest.approx(B_TRUE, rel=1e-6)
-    assert f.a2_steady_fit == pytest.approx(A2S_TRUE, rel=1e-6)
+    # the optimiser stops at 1e-6 relative (LM tolerance); allow 1e-5
+    assert f.B == pytest.approx(B_TRUE, rel=1e-5)
+    assert f.a2_steady_fit == pytest.approx(A2S_TRUE, rel=1e-5)
     # the exponential cross-check (2.8b) agrees to first order in a2_s
     assert f.B_exponential == pytest.approx(B_TRUE, rel=0.05)
 

@@ -79,7 +79,7 @@ def calibrate(*, alpha, dim, particles, scheme="lazy", dtype="float32", realisat
         if v is not None:
             p[k] = v
     settings = dict(alpha=alpha, dim=int(dim), particles=int(particles), scheme=scheme, dtype=dtype,
-                    seed=CALIBRATION_SEED, version=2, **p)
+                    seed=CALIBRATION_SEED, version=3, **p)  # 3: integer clock, kicks flushed at syncs
     key = _key(**settings)
     if cache and key in _MEMORY:
         return dict(_MEMORY[key])

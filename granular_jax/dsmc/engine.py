@@ -7,10 +7,11 @@ vmapped `while_loop`, whose batching rule would `select` the whole (R, N, d)
 velocity array every iteration; only the two touched rows are written.
 
 Majorant: a candidate with |g| > g_max is detected, g_max is raised to
-1.1 |g| *before* the candidate's acceptance test and time increment, so that
-candidate is an ordinary candidate of the process with the new majorant
-(accepted with probability |g|/g_max, time advanced by 2/(N beta1 g_max)):
-nothing is clipped, and the count of such events is kept in `n_viol`.
+1.1 |g| *before* the candidate's acceptance test and time increment (accepted
+with probability |g|/g_max, time advanced by 2/(N beta1 g_max) from then on):
+nothing is clipped, and the count of such events is kept in `n_viol`. Not
+exact: the candidate was placed in time by the old rate, so such a pair is
+under-sampled by about g_old/(1.1 |g|); violations are rare (docs/dsmc.md).
 """
 
 from __future__ import annotations
@@ -24,7 +25,7 @@ from . import rng, thermostat
 from .collisions import beta1, collide, energy_loss, impact_direction
 from .state import Config, Ensemble
 
-__all__ = ["advance", "synchronise", "TRACE_COUNT"]
+__all__ = ["advance", "synchronise", "sharded", "TRACE_COUNT"]
 
 # Incremented each time `advance` is traced: the compile-count test reads it.
 TRACE_COUNT = {"advance": 0, "synchronise": 0}
@@ -92,10 +93,18 @@ def _step(cfg: Config, state: Ensemble, alpha, xi2, target, T_cross):
     t_c = state.t
     n_acc = state.n_acc + acc
     counter = state.counter + active.astype(jnp.uint32)
+    # Clock: t = t_ref + k dt(g_max), k counted in integers since the last sync or majorant change (a
+    # float32 running sum t += dt drifts systematically: ~1e-3 relative after 3e5 candidates).
+    raised = active & viol
+    t_ref = jnp.where(raised, t_c, state.t_ref)
+    k_cand = jnp.where(active, jnp.where(raised, 1, state.k_cand + 1), state.k_cand)
+    t_next = t_ref + k_cand.astype(dt) * (dt(2.0 / (N * beta1(d))) / g_max)
     changes.update(
         vs=vs,
         w=rng.words(state.key, counter, jnp.arange(n_words(d), dtype=jnp.uint32)),
-        t=state.t + jnp.where(active, dt(2.0 / (N * beta1(d))) / g_max, dt(0)),
+        t=jnp.where(active, t_next, state.t),
+        t_ref=t_ref,
+        k_cand=k_cand,
         g_max=jnp.where(active, g_max, state.g_max),
         counter=counter,
         n_acc=n_acc,
@@ -141,13 +150,7 @@ def eqx_replace(state, **changes):
     return eqx.tree_at(lambda s: [getattr(s, n) for n in names], state, [changes[n] for n in names])
 
 
-@functools.partial(jax.jit, static_argnames=("cfg",))
-def advance(state: Ensemble, alpha, xi2, target, T_cross, max_iter, *, cfg: Config):
-    """Run candidates until every realisation is past `target` (or crossed), or `max_iter` iterations.
-
-    A pause at `max_iter` leaves the state exactly as if the loop had gone on:
-    chunking never changes a trajectory.
-    """
+def _advance(state: Ensemble, alpha, xi2, target, T_cross, max_iter, cfg: Config):
     TRACE_COUNT["advance"] += 1
     dt = state.vs.dtype
     alpha = jnp.asarray(alpha, dt)
@@ -168,7 +171,22 @@ def advance(state: Ensemble, alpha, xi2, target, T_cross, max_iter, *, cfg: Conf
 
 
 @functools.partial(jax.jit, static_argnames=("cfg",))
+def advance(state: Ensemble, alpha, xi2, target, T_cross, max_iter, *, cfg: Config):
+    """Run candidates until every realisation is past `target` (or crossed), or `max_iter` iterations.
+
+    A pause at `max_iter` leaves the state exactly as if the loop had gone on:
+    chunking never changes a trajectory.
+    """
+    return _advance(state, alpha, xi2, target, T_cross, max_iter, cfg)
+
+
+@functools.partial(jax.jit, static_argnames=("cfg",))
 def synchronise(state: Ensemble, xi2, t_sync, extra_var, *, cfg: Config):
+    """Synchronise every realisation at internal `t_sync`: see `_synchronise`."""
+    return _synchronise(state, xi2, t_sync, extra_var, cfg)
+
+
+def _synchronise(state: Ensemble, xi2, t_sync, extra_var, cfg: Config):
     """Bring every particle to internal time `t_sync` (R,), remove the centre-of-mass velocity,
     and renormalise so that the internal temperature is 1; the clock restarts at t_sync = 0.
 
@@ -180,7 +198,9 @@ def synchronise(state: Ensemble, xi2, t_sync, extra_var, *, cfg: Config):
     R, N, d1 = state.vs.shape
     d = d1 - 1
     if cfg.noise:
-        level = thermostat.level_at(state, xi2, t_sync, cfg.scheme) + extra_var
+        # "kicks": the noise owed since the last kick is applied here, at this stage's xi (the drive may
+        # change after the sync), and the kick clock restarts at t_sync (t_base = 0 below).
+        level = thermostat.level_owed(state, xi2, t_sync) + extra_var
     else:
         level = state.sig_base + extra_var
     v = thermostat.flush(state.vs[..., :d], state.vs[..., d], level, state.key, state.counter)
@@ -193,12 +213,16 @@ def synchronise(state: Ensemble, xi2, t_sync, extra_var, *, cfg: Config):
     lam = 1 / jnp.sqrt(T_int)
     v = v * lam[:, None, None]
     z = jnp.zeros((R,), v.dtype)
+    t_new = (state.t - t_sync) / lam
+    extra = {"since_kick": jnp.zeros((R,), jnp.int32)} if cfg.scheme == "kicks" else {}
     state = eqx_replace(
         state,
         vs=jnp.concatenate([v, jnp.zeros((R, N, 1), v.dtype)], axis=-1),
         sig_base=z,
-        t_base=(state.t_base - t_sync) / lam if cfg.scheme == "kicks" else z,
-        t=(state.t - t_sync) / lam,
+        t_base=z,  # both schemes: nothing is owed after the sync (kicks: also when the noise is off)
+        t=t_new,
+        t_ref=t_new,
+        k_cand=jnp.zeros((R,), jnp.int32),
         # The internal temperature is 1 before (at the last sync) and after renormalising, so the
         # majorant keeps its value relative to sqrt(T). Scaling it with the velocities would leave it
         # 2x too small after a Gaussian kick to 4 T (and every candidate a violation).
@@ -210,5 +234,36 @@ def synchronise(state: Ensemble, xi2, t_sync, extra_var, *, cfg: Config):
         mom=jnp.sum(v, axis=1),
         sig_sum=z,
         t_stop=z,
+        **extra,
     )
     return state, lam, T_int, a2
+
+
+@functools.lru_cache(maxsize=None)
+def sharded(mesh, axis: str = "r"):
+    """`advance` and `synchronise` with the realisation axis split over `mesh`'s axis `axis` (shard_map).
+
+    Every array of the state, and every per-realisation argument, is split along its axis 0; each
+    device runs its own candidate loop on its block of realisations (no communication inside the
+    loop). A realisation's trajectory depends only on (seed, r), never on how many realisations run
+    beside it, so the results are bit-identical to one device. The sharded `advance` returns the
+    iteration count and the `more` flag per device (shape (devices,)).
+    """
+    from jax.sharding import PartitionSpec as P
+
+    r, s = P(axis), P()
+
+    def adv(state, alpha, xi2, target, T_cross, max_iter, *, cfg):
+        def local(st, a, x, tg, tc, mi):
+            st, it, more = _advance(st, a, x, tg, tc, mi, cfg)
+            return st, it[None], more[None]
+
+        f = jax.shard_map(local, mesh=mesh, in_specs=(r, s, r, r, r, s), out_specs=(r, r, r), check_vma=False)
+        return f(state, alpha, xi2, target, T_cross, max_iter)
+
+    def syn(state, xi2, t_sync, extra_var, *, cfg):
+        f = jax.shard_map(lambda st, x, ts, ev: _synchronise(st, x, ts, ev, cfg), mesh=mesh,
+                          in_specs=(r, r, r, r), out_specs=(r, r, r, r), check_vma=False)
+        return f(state, xi2, t_sync, extra_var)
+
+    return (jax.jit(adv, static_argnames=("cfg",)), jax.jit(syn, static_argnames=("cfg",)))

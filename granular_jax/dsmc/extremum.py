@@ -8,6 +8,10 @@ s* = ln(k2/3)/(k2 - 3), y* = y(s*). Its error is the
 spread (half the central 68% range) of the same fit over bootstrap resamplings of the realisations; the
 error of the calibrated c, which shifts beta - 1 by c_err/(2c), is added in
 quadrature by the caller.
+
+The fit is only trusted inside the data: as dk = k2 - 3 -> 0 the model tends to A dk s e^{-3 s}, whose
+maximum is at s = 1/3 whatever the data, so a fit that runs to that bound (dk < 1e-3 k1), or whose s*
+lies outside the output grid [s_0, s_last], gives no extremum (`fit_extremum_status` says why).
 """
 
 from __future__ import annotations
@@ -16,10 +20,11 @@ import warnings
 
 import numpy as np
 
-__all__ = ["fit_extremum", "bootstrap_extremum"]
+__all__ = ["fit_extremum", "fit_extremum_status", "bootstrap_extremum"]
 
 
 K1 = 3.0  # the linear return rate of beta in tau, (1.17a)
+DK_MIN = 1e-3 * K1  # below this the fit sits at its k2 -> 3 bound (s* -> 1/3 whatever the data)
 
 
 def _model(s, A, dk):
@@ -28,7 +33,14 @@ def _model(s, A, dk):
 
 
 def fit_extremum(s, y, err=None):
-    """(s*, y*) of a fit of A (e^{-3 s} - e^{-k2 s}) to y(s); (nan, nan) if the fit fails."""
+    """(s*, y*) of a fit of A (e^{-3 s} - e^{-k2 s}) to y(s); (nan, nan) if the fit fails, hits its
+    k2 -> 3 bound, or puts s* outside the output grid."""
+    s_star, y_star, status = fit_extremum_status(s, y, err)
+    return (s_star, y_star) if status == "ok" else (float("nan"), float("nan"))
+
+
+def fit_extremum_status(s, y, err=None):
+    """(s*, y*, status) of the fit: status "ok", "fit failed", "at bound" (dk < DK_MIN) or "outside grid"."""
     from scipy.optimize import curve_fit
 
     s = np.asarray(s, float)
@@ -37,7 +49,7 @@ def fit_extremum(s, y, err=None):
     s, y = s[ok], y[ok]
     sigma = None if err is None else np.maximum(np.asarray(err, float)[ok], 1e-12)
     if s.size < 4:
-        return float("nan"), float("nan")
+        return float("nan"), float("nan"), "fit failed"
     i = int(np.argmax(np.abs(y)))
     sg = np.sign(y[i]) or 1.0
     best = None
@@ -55,20 +67,30 @@ def fit_extremum(s, y, err=None):
         res = np.sum(((_model(s, *p) - y) / (1 if sigma is None else sigma)) ** 2)
         if best is None or res < best[0]:
             best = (res, p)
-    if best is None:
-        return float("nan"), float("nan")
+    if best is None or not np.all(np.isfinite(best[1])):
+        return float("nan"), float("nan"), "fit failed"
     A, dk = best[1]
     dk = abs(dk)
-    s_star = np.log((K1 + dk) / K1) / dk
-    return float(s_star), float(_model(s_star, A, dk))
+    if dk < DK_MIN:
+        return float("nan"), float("nan"), "at bound"
+    s_star = float(np.log((K1 + dk) / K1) / dk)
+    y_star = float(_model(s_star, A, dk))
+    if not (s.min() <= s_star <= s.max()):
+        return s_star, y_star, "outside grid"
+    return s_star, y_star, "ok"
 
 
 def bootstrap_extremum(s, T, T_s, *, n_boot=100, seed=0, err=None):
-    """Fit extremum of beta - 1 from per-realisation T (R, K), and bootstrap errors of (s*, y*)."""
+    """Fit extremum of beta - 1 from per-realisation T (R, K), and bootstrap errors of (s*, y*).
+
+    (nan, nan, nan, nan) when the fit to the ensemble mean gives no extremum (see `fit_extremum`);
+    bootstrap fits that give none are left out of the spread."""
     T = np.asarray(T, float)
     R = T.shape[0]
     y = np.sqrt(T_s / T.mean(axis=0)) - 1
     s_star, y_star = fit_extremum(s, y, err)
+    if not np.isfinite(s_star):
+        return float("nan"), float("nan"), float("nan"), float("nan")
     if R < 2:
         return s_star, y_star, float("nan"), float("nan")
     g = np.random.default_rng(seed)

@@ -10,9 +10,12 @@ spread of T across realisations and does not jump at a per-realisation
 rescaling (t_w). Its O(1/N) bias is about -2/(dN) for Gaussian velocities
 (-2/(d(N-1)+2) exactly in the elastic microcanonical state) and about
 -(2 + (d + 12) a2)/(dN) in DSMC states; `a2_bias` returns that estimate and
-`bias_corrected_a2` subtracts it. Reported `a2` curves are the raw estimator;
-A2 = a2/a2_s uses the calibrated a2_s measured with the same estimator and N,
-so the bias largely cancels there.
+`bias_corrected_a2` subtracts it. Reported `a2` curves are the raw estimator.
+The bias does not cancel in a ratio such as A2 = a2/a2_s when A2 != 1 (the
+raw ratio is (a2 + b(a2))/(a2_s + b(a2_s)), b of order 2/(dN), so it is off by
+about b(a2_s)(A2 - 1)/a2_s relative: ~2% at N = 512, a2_s = 0.06, A2 = 2.3):
+Kovacs results report A2_ini from the bias-corrected a2(t_w) and a2_s and keep
+the raw ratio as meta `A2_ini_raw`.
 
 T is (1/(dN)) sum_i |v_i - V|^2 per realisation; ensemble-mean T is the plain mean.
 Errors are standard errors across realisations (independent), by jackknife

@@ -16,8 +16,8 @@ Programme semantics for DSMC:
   stage start: such a programme is exempt from the reproducibility promise
   (realisation r's trajectory then depends on the others).
 - Outputs: all particles brought to the output time exactly (the state after all
-  candidates with time <= t_out); the noise is applied up to t_out ("lazy") or up
-  to the last kick ("kicks").
+  candidates with time <= t_out); the noise is applied up to t_out (both schemes: under
+  "kicks" a synchronisation kicks the noise owed since the last kick, at the current xi).
 """
 
 from __future__ import annotations
@@ -46,7 +46,7 @@ from ..programme import (
 from ..result import KovacsResult
 from . import observables as obs
 from .calibration import calibrate
-from .extremum import bootstrap_extremum
+from .extremum import bootstrap_extremum, fit_extremum_status
 from .runner import Runner
 from .validate import check_settings
 
@@ -93,6 +93,7 @@ def execute(programme: Programme, runner: Runner, c: float | None, *, record_all
 
     ini = programme.initial
     stages = list(programme.stages)
+    inserted = 0
     if isinstance(ini, Maxwellian):
         runner.init_velocities("maxwellian", T=ini.T)
     elif isinstance(ini, SonineState):
@@ -103,6 +104,7 @@ def execute(programme: Programme, runner: Runner, c: float | None, *, record_all
         need_c(ini.T_s)
         runner.init_velocities("maxwellian", T=ini.T_s)
         stages.insert(0, Stage(Drive(ini.T_s), Duration(tau=ini.relax_tau), name="relax"))
+        inserted = 1  # the relaxation is not part of the programme's windows (t_w counts from its end)
     elif isinstance(ini, SavedState):
         from .io import load_state
 
@@ -116,7 +118,8 @@ def execute(programme: Programme, runner: Runner, c: float | None, *, record_all
         need_c(T_s)
         runner.set_drive(_xi2(T_s, c))
         runner.start_stage()
-        rec = {"name": stage.name, "T_s": T_s, "t": [], "T": [], "a2": [], "s": [], "gs2": []}
+        rec = {"name": stage.name, "T_s": T_s, "t": [], "T": [], "a2": [], "s": [], "gs2": [],
+               "inserted": len(records) < inserted, "a2_start": np.asarray(runner.a2, float).copy()}
         records.append(rec)
         bar = _bar(runner.progress, stage.name or "stage")
         try:
@@ -144,6 +147,7 @@ def execute(programme: Programme, runner: Runner, c: float | None, *, record_all
                         f"the stage drive (T_s = {T_s}) never takes T across the crossing temperature {Tc}")
                 runner.run_until(np.inf, crossing=direction, T_cross=Tc, bar=bar)
                 runner.sync(None, crossing=direction)
+            rec["t_end"] = runner.t0.copy()  # per-realisation stage-relative physical end (crossing) time
             if isinstance(stage.action, RescaleTo):
                 runner.rescale_to(stage.action.T)
             elif isinstance(stage.action, GaussianKick):
@@ -179,7 +183,8 @@ def _get_calibration(calibration, *, alpha, dim, particles, scheme, dtype, progr
 
 def run_programme(programme: Programme, *, alpha, dim, particles, realisations, key_seed=0, dtype="float32",
                   scheme="lazy", calibration=None, calibration_realisations=None, calibration_tau=None,
-                  chunk=20000, progress=None, out=None, n_boot=100, first_realisation=0) -> KovacsResult:
+                  chunk=20000, progress=None, out=None, n_boot=100, first_realisation=0,
+                  devices=None) -> KovacsResult:
     """Run a Kovacs-type programme with DSMC and return the final stage's outputs as a `KovacsResult`.
 
     **Arguments:**
@@ -190,9 +195,13 @@ def run_programme(programme: Programme, *, alpha, dim, particles, realisations, 
     - `scheme`: "lazy" (exact noise, default) or "kicks" (the paper's).
     - `calibration`: {c, c_err, a2_steady, a2_steady_err} to reuse; measured (and cached) otherwise.
     - `out`: path to save the run (`granular_jax.dsmc.io`).
+    - `devices`: None (one device) or a list of JAX devices to split the realisations over
+      (`realisations` a multiple of their number; per-realisation results identical to one device).
+      The calibration run, if measured here, stays on one device.
 
     beta - 1 = sqrt(T_s / <T>) - 1 from ensemble-mean T; `beta_minus_1_err` is the jackknife error
-    combined with c_err/(2c); `extremum` from a fit with bootstrap errors; A2_ini = a2(t_w)/a2_s.
+    combined with c_err/(2c); `extremum` from a fit with bootstrap errors; A2_ini = a2(t_w)/a2_s from
+    bias-corrected a2 (meta `A2_ini_raw`: the ratio of the raw estimators).
     """
     alpha = check_settings(alpha=alpha, dim=dim, particles=particles, realisations=realisations, dtype=dtype,
                            scheme=scheme)
@@ -204,7 +213,8 @@ def run_programme(programme: Programme, *, alpha, dim, particles, realisations, 
     if calibration_tau is not None:
         cal_kw["tau"] = calibration_tau
     runner = Runner(alpha=alpha, dim=dim, particles=particles, realisations=realisations, seed=key_seed,
-                    dtype=dtype, scheme=scheme, chunk=chunk, progress=progress, first_realisation=first_realisation)
+                    dtype=dtype, scheme=scheme, chunk=chunk, progress=progress, first_realisation=first_realisation,
+                    devices=devices)
     cal = _get_calibration(calibration, alpha=alpha, dim=dim, particles=particles, scheme=scheme, dtype=dtype,
                            progress=runner.progress, **cal_kw)
     if cal is None and any(not (isinstance(s.drive, Drive) and s.drive.T_s == 0) for s in programme.stages):
@@ -215,7 +225,8 @@ def run_programme(programme: Programme, *, alpha, dim, particles, realisations, 
     wall = time.perf_counter() - t_start
     final = records[-1]
     result = kovacs_result(final, programme, runner, cal, n_boot=n_boot, wall=wall,
-                           complete=(len(records) >= len(programme.stages) and not runner.interrupted))
+                           complete=(len(records) >= len(programme.stages) and not runner.interrupted),
+                           records=records)
     if out is not None:
         from .io import save_run
 
@@ -223,7 +234,17 @@ def run_programme(programme: Programme, *, alpha, dim, particles, realisations, 
     return result
 
 
-def kovacs_result(final, programme, runner, cal, *, n_boot=100, wall=None, complete=True) -> KovacsResult:
+def _t_w(records):
+    """Per-realisation t_w: the summed durations of the windows (the stages before the final one, not the
+    inserted relaxation), each realisation's own crossing time for a crossing stage."""
+    win = [r for r in records[:-1] if not r.get("inserted")]
+    if not records or any("t_end" not in r for r in win):
+        return None
+    return sum((np.asarray(r["t_end"], float) for r in win), np.zeros_like(np.asarray(records[-1]["a2_start"])))
+
+
+def kovacs_result(final, programme, runner, cal, *, n_boot=100, wall=None, complete=True,
+                  records=None) -> KovacsResult:
     a, d, N = runner.alpha, runner.dim, runner.N
     T_s = final["T_s"]
     z0 = float(theory.zeta0(a, d))
@@ -238,18 +259,35 @@ def kovacs_result(final, programme, runner, cal, *, n_boot=100, wall=None, compl
         Tm, Te = obs.mean_err(T)
     else:
         b = b_err = a2m = a2e = Tm = Te = np.zeros(0)
-    A2_ini = A2_ini_err = None
-    if cal is not None and K and cal["a2_steady"] != 0:
+    # a2 at t_w: the per-realisation a2 measured at the final stage's start (the state at t_w)
+    a2_w = final.get("a2_start") if "a2_start" in final else (a2[:, 0] if K else None)
+    a2_ini, a2_ini_e = (obs.mean_err(a2_w) if a2_w is not None else (None, None))
+    A2_ini = A2_ini_err = A2_ini_raw = None
+    if cal is not None and a2_ini is not None and cal["a2_steady"] != 0:
+        # Ratio of bias-corrected a2 (the O(1/N) estimator bias, -(2 + (d+12) a2)/(dN), does not cancel
+        # in a ratio that differs from 1); the raw ratio is kept as meta A2_ini_raw.
         a2s, a2s_e = cal["a2_steady"], cal["a2_steady_err"]
-        A2_ini = float(a2m[0] / a2s)
-        A2_ini_err = float(abs(A2_ini) * math.hypot(a2e[0] / a2m[0] if a2m[0] else 0, a2s_e / a2s))
+        A2_ini_raw = float(a2_ini / a2s)
+        g = 1.0 / (1 - (d + 12) / (d * N))  # d(corrected)/d(raw)
+        num, den = float(obs.bias_corrected_a2(a2_ini, d, N)), float(obs.bias_corrected_a2(a2s, d, N))
+        if den != 0:
+            A2_ini = num / den
+            A2_ini_err = float(abs(A2_ini) * math.hypot(g * a2_ini_e / num if num and np.isfinite(a2_ini_e) else 0,
+                                                        g * a2s_e / den))
+    t_w = _t_w(records) if records is not None else None
+    none = {"tau": None, "beta_minus_1": None, "beta_minus_1_err": None, "tau_err": None,
+            "beta_minus_1_err_stat": None}
     if K >= 4 and T_s > 0:
-        s_star, y_star, s_err, y_err = bootstrap_extremum(tau, T, T_s, n_boot=n_boot, err=b_err)
-        y_tot = math.hypot(y_err, c_rel) if math.isfinite(y_err) else y_err
-        extremum = {"tau": s_star, "beta_minus_1": y_star, "beta_minus_1_err": y_tot, "tau_err": s_err,
-                    "beta_minus_1_err_stat": y_err}
+        status = fit_extremum_status(tau, np.sqrt(T_s / np.mean(T, axis=0)) - 1, b_err)[2]
+        if status == "ok":
+            s_star, y_star, s_err, y_err = bootstrap_extremum(tau, T, T_s, n_boot=n_boot, err=b_err)
+            y_tot = math.hypot(y_err, c_rel) if math.isfinite(y_err) else y_err
+            extremum = {"tau": s_star, "beta_minus_1": y_star, "beta_minus_1_err": y_tot, "tau_err": s_err,
+                        "beta_minus_1_err_stat": y_err, "fit_status": "ok"}
+        else:  # the fit hit its k2 -> 3 bound or put tau* outside the output grid: no extremum reported
+            extremum = dict(none, fit_status=status)
     else:
-        extremum = {"tau": None, "beta_minus_1": None, "beta_minus_1_err": None}
+        extremum = dict(none, fit_status="too few outputs" if T_s > 0 else "no drive")
     meta = {
         "particles": N,
         "realisations": runner.R,
@@ -259,6 +297,16 @@ def kovacs_result(final, programme, runner, cal, *, n_boot=100, wall=None, compl
         "alpha": a,
         "dim": d,
         "T_s_final": T_s,
+        "T_final_drive": T_s,  # the sonine engine's name for T_s_final
+        "a2_steady": None if cal is None else cal["a2_steady"],  # calibrated (raw estimator, this N)
+        "a2_steady_bias_corrected": None if cal is None else float(obs.bias_corrected_a2(cal["a2_steady"], d, N)),
+        "a2_ini": None if a2_ini is None else float(a2_ini),  # measured (raw) ensemble-mean a2 at t_w
+        "a2_ini_err": None if a2_ini_e is None else float(a2_ini_e),
+        "a2_ini_bias_corrected": None if a2_ini is None else float(obs.bias_corrected_a2(a2_ini, d, N)),
+        "A2_ini_raw": A2_ini_raw,
+        "t_w": None if t_w is None else float(np.mean(t_w)),  # mean over realisations of t_w (physical time)
+        "t_w_std": None if t_w is None or t_w.size < 2 else float(np.std(t_w, ddof=1)),
+        "B": None,  # not measured by the DSMC engine (see `granular-jax fit-b`)
         "calibration": None if cal is None else {k: cal[k] for k in ("c", "c_err", "a2_steady", "a2_steady_err")},
         "a2_estimator": "per-realisation (d/(d+2)) m4/m2^2 - 1 about the centre of mass, averaged; "
                         "bias about -(2 + (d+12) a2)/(d N)",

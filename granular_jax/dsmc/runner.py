@@ -35,7 +35,10 @@ class Runner:
     """An ensemble of `realisations` systems of `particles` particles, stepped on the host's command."""
 
     def __init__(self, *, alpha, dim, particles, realisations, seed=0, dtype="float32", scheme="lazy",
-                 chunk=20000, progress=None, first_realisation=0):
+                 chunk=20000, progress=None, first_realisation=0, devices=None):
+        """`devices`: None (default) runs on JAX's default device; a list of devices (e.g. `jax.devices()`)
+        splits the realisation axis over them (`engine.sharded`): `realisations` must be a multiple of
+        their number, and every realisation's trajectory is bit-identical to a one-device run."""
         if dtype == "float64" and not jax.config.jax_enable_x64:
             jax.config.update("jax_enable_x64", True)
         self.alpha = float(alpha)
@@ -51,6 +54,7 @@ class Runner:
         self.first = int(first_realisation)
         self.base_cfg = Config(particles=self.N, dim=self.dim, scheme=scheme, noise=True, crossing=0,
                                kick_every=kick_every(self.N), dtype=dtype)
+        self._setup_devices(devices)
         self.state = None
         self.scale = np.ones(self.R)  # physical v = scale * internal v
         self.t0 = np.zeros(self.R)  # stage-relative physical time of the internal clock's zero
@@ -59,6 +63,33 @@ class Runner:
         self.a2 = None
         self.candidates = 0
         self.interrupted = False
+
+    def _setup_devices(self, devices):
+        self.mesh = None
+        self._advance, self._synchronise = engine.advance, engine.synchronise
+        if devices is None:
+            self.devices = [jax.devices()[0]]
+            return
+        devices = list(devices)
+        if not devices:
+            raise ValueError("devices must be a non-empty list of JAX devices")
+        if self.R % len(devices):
+            raise ValueError(f"realisations ({self.R}) must be a multiple of the number of devices ({len(devices)})")
+        self.devices = devices
+        if len(devices) == 1:
+            self._place = lambda s: jax.device_put(s, devices[0])
+            return
+        from jax.sharding import Mesh, NamedSharding, PartitionSpec
+
+        self.mesh = Mesh(np.asarray(devices), ("r",))
+        self._sharding = NamedSharding(self.mesh, PartitionSpec("r"))
+        self._advance, self._synchronise = engine.sharded(self.mesh, "r")
+
+    def _place(self, state):
+        """The state on its device(s): axis 0 of every array split over the mesh when sharded."""
+        if self.mesh is None:
+            return state
+        return jax.device_put(state, self._sharding)
 
     # --- initial states -------------------------------------------------------------
 
@@ -82,6 +113,7 @@ class Runner:
         # candidate k happens at internal time k * dt: the first one at dt, not at 0
         self.state = engine.eqx_replace(self.state, t=jnp.full((self.R,), time_per_candidate(_G_MAX0, N, d),
                                                                 self.np_dtype))
+        self.state = self._place(self.state)
         c2 = np.sum(v * v, axis=-1)
         self.T = Tr
         self.a2 = (d / (d + 2)) * np.mean(c2 * c2, axis=1) / np.mean(c2, axis=1) ** 2 - 1
@@ -106,7 +138,7 @@ class Runner:
         self.t0 = np.zeros(self.R)
         s = self.state
         zi = jnp.zeros((self.R,), jnp.int32)
-        self.state = engine.eqx_replace(s, n_acc=zi, n_cand=zi, done=jnp.zeros((self.R,), bool))
+        self.state = self._place(engine.eqx_replace(s, n_acc=zi, n_cand=zi, done=jnp.zeros((self.R,), bool)))
 
     def run_until(self, t_target, *, crossing=0, T_cross=None, bar=None):
         """Advance every realisation to stage-relative physical time `t_target` (scalar or (R,)),
@@ -121,11 +153,12 @@ class Runner:
         xi2 = self._xi2_int()
         max_iter = jnp.asarray(self.chunk, jnp.int32)
         while True:
-            self.state, it, more = engine.advance(self.state, alpha, xi2, target, Tc, max_iter, cfg=cfg)
-            self.candidates += int(it) * self.R
+            self.state, it, more = self._advance(self.state, alpha, xi2, target, Tc, max_iter, cfg=cfg)
+            it = np.asarray(it).reshape(-1)  # one count per device when sharded
+            self.candidates += int(np.sum(it)) * (self.R // it.size)
             if bar is not None:
-                bar.update(int(it))
-            if not bool(more):
+                bar.update(int(np.max(it)))
+            if not bool(np.any(np.asarray(more))):
                 return
 
     def sync(self, t_sync=None, extra_var=None, crossing=0):
@@ -142,7 +175,7 @@ class Runner:
         gs2 = np.asarray(s.gs2, float) * self.scale**2
         n_acc = np.asarray(s.n_acc)
         ev = np.zeros(self.R) if extra_var is None else np.asarray(extra_var, float) / self.scale**2
-        self.state, lam, T_int, a2 = engine.synchronise(
+        self.state, lam, T_int, a2 = self._synchronise(
             s, self._xi2_int(), jnp.asarray(t_int, self.np_dtype), jnp.asarray(ev, self.np_dtype), cfg=cfg)
         T_int = np.asarray(T_int, float)
         T = T_int * self.scale**2

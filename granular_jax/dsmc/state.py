@@ -64,7 +64,9 @@ class Ensemble(eqx.Module):
     vs: jax.Array  # (R, N, d + 1): internal velocities [..., :d] and the noise level received [..., d]
     sig_base: jax.Array  # (R,)
     t_base: jax.Array  # (R,)
-    t: jax.Array  # (R,) internal time of the next candidate, from the last sync
+    t: jax.Array  # (R,) internal time of the next candidate, from the last sync: t_ref + k_cand * dt(g_max)
+    t_ref: jax.Array  # (R,) internal time from which the clock counts (last sync or majorant change)
+    k_cand: jax.Array  # (R,) int32 candidates since t_ref (the clock is t_ref + k_cand * dt, not a running sum)
     g_max: jax.Array  # (R,) majorant of |g| (internal)
     counter: jax.Array  # (R,) uint32 random-stream counter
     key: jax.Array  # (R, 2) uint32 per-realisation key
@@ -107,6 +109,8 @@ def new_ensemble(v, key, g_max) -> Ensemble:
         sig_base=z,
         t_base=z,
         t=z,
+        t_ref=z,
+        k_cand=jnp.ones((R,), jnp.int32),  # the first candidate is at t_ref + 1 * dt (the Runner sets t = dt)
         g_max=jnp.asarray(g_max, dt),
         counter=jnp.zeros((R,), jnp.uint32),
         key=key,

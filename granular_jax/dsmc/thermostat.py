@@ -15,9 +15,11 @@ distribution: the cost is O(1) per candidate, and nothing at all when xi = 0
 - "kicks" (the paper's, Sec. III.B): the level rises by xi^2 Delta t only every
   N_c = max(1, round(N/1000)) accepted collisions, Delta t the time since the last
   kick: every particle is kicked by N(0, xi^2 Delta t). Between kicks T falls by
-  about 2 (N_c/N)(1 - alpha^2)/d (the sawtooth). Outputs are taken after all
-  candidates with time <= t_out and the kicks they fired, i.e. at a phase of the
-  sawtooth uniform in [0, N_c) collisions since the last kick.
+  about 2 (N_c/N)(1 - alpha^2)/d (the sawtooth). A synchronisation (output, stage
+  end, crossing) also kicks: it applies the noise owed since the last kick at the
+  xi of that interval and restarts the kick clock (t_base) at the synchronisation,
+  with or without noise, so a drive change never charges old time at the new xi.
+  Outputs are therefore at the top of the sawtooth (all noise up to t_out applied).
 
 The paper also removes the centre-of-mass velocity every N/100 collisions.
 Collisions depend on relative velocities only and kicks add, so relative
@@ -32,7 +34,7 @@ import jax.numpy as jnp
 
 from . import rng
 
-__all__ = ["level_at", "kick_every", "flush"]
+__all__ = ["level_at", "level_owed", "kick_every", "flush"]
 
 # Lanes 0..15 of a counter belong to the collision step; a flush uses 16 + (particle, component).
 FLUSH_LANE0 = 16
@@ -48,6 +50,16 @@ def level_at(state, xi2, t, scheme: str):
     if scheme == "lazy":
         return state.sig_base + xi2 * (t - state.t_base)
     return state.sig_base
+
+
+def level_owed(state, xi2, t):
+    """Level at a synchronisation at internal time t, both schemes: everything owed up to t.
+
+    "lazy": the same as `level_at`. "kicks": sig_base + xi2 (t - t_base), i.e. a kick at t of the noise
+    owed since the last kick, at the xi of the interval it is owed for (the caller's, before any drive
+    change), so the synchronisation leaves nothing owed and the next stage starts its kick clock at t.
+    """
+    return state.sig_base + xi2 * (t - state.t_base)
 
 
 def flush(v, sig_i, level, key, counter):

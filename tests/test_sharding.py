@@ -1,0 +1,85 @@
+"""The realisation axis split over devices (issue 5): two forced host devices (tests/conftest.py).
+
+Per-realisation results must be bit-identical to one device (each device runs its own candidate loop
+on its block of realisations, and a realisation's stream depends only on (seed, r)); ensemble means
+then agree to rounding (the order of the host-side sums is the same, so in fact exactly).
+"""
+
+import jax
+import numpy as np
+import pytest
+
+from granular_jax.dsmc import run_programme
+from granular_jax.dsmc.run import execute
+from granular_jax.dsmc.runner import Runner
+from granular_jax.programme import (
+    Drive,
+    Duration,
+    GaussianKick,
+    Programme,
+    RescaleTo,
+    Stage,
+    SteadyState,
+    TemperatureCrossing,
+)
+
+CAL = {"c": 0.72, "c_err": 0.0, "a2_steady": 0.06, "a2_steady_err": 0.0}
+
+pytestmark = pytest.mark.skipif(len(jax.devices()) < 2, reason="needs two (forced host) devices")
+
+
+def _programme():
+    # a crossing (per-realisation stop), a rescale, outputs, and a Gaussian kick: every engine path
+    return Programme(
+        SteadyState(T_s=1.0, relax_tau=0.3),
+        (
+            Stage(Drive(0.2), TemperatureCrossing(0.6), action=RescaleTo(0.6), name="window"),
+            Stage(Drive(0.6), Duration(tau=0.2), outputs=(0.0, 0.1, 0.2), action=GaussianKick(1.2), name="mid"),
+            Stage(Drive(1.2), Duration(tau=0.2), outputs=(0.1, 0.2), name="final"),
+        ),
+    )
+
+
+def _run(devices, scheme="lazy", chunk=20000):
+    r = Runner(alpha=0.3, dim=2, particles=32, realisations=6, seed=3, chunk=chunk, progress=False, scheme=scheme,
+               devices=devices)
+    recs = execute(_programme(), r, CAL["c"])
+    return r, recs
+
+
+@pytest.mark.parametrize("scheme", ["lazy"])  # the sharded loop wraps the whole step: scheme-agnostic
+def test_two_devices_bit_identical_per_realisation(scheme):
+    r1, rec1 = _run(None, scheme)
+    r2, rec2 = _run(jax.devices()[:2], scheme, chunk=37)  # a different chunk too: still a pure pause
+    assert r2.mesh is not None and len(r2.state.vs.sharding.device_set) == 2
+    for a, b in zip(rec1, rec2):
+        for k in ("T", "a2", "s", "gs2"):
+            np.testing.assert_array_equal(a[k], b[k])
+    np.testing.assert_array_equal(r1.velocities(), r2.velocities())
+    np.testing.assert_array_equal(np.asarray(r1.state.n_cand), np.asarray(r2.state.n_cand))
+    assert r1.majorant_violations() == r2.majorant_violations()
+
+
+def test_run_programme_means_equal_and_bad_split_refused():
+    kw = dict(alpha=0.3, dim=2, particles=16, realisations=4, key_seed=5, calibration=CAL, progress=False, n_boot=5)
+    p = Programme(SteadyState(T_s=1.0, relax_tau=0.2),
+                  (Stage(Drive(0.5), Duration(tau=0.3), outputs=(0.1, 0.2, 0.3), name="final"),))
+    a = run_programme(p, **kw)
+    b = run_programme(p, devices=jax.devices()[:2], **kw)
+    np.testing.assert_allclose(b.beta_minus_1, a.beta_minus_1, rtol=0, atol=1e-12)
+    np.testing.assert_allclose(b.a2, a.a2, rtol=0, atol=1e-12)
+    np.testing.assert_allclose(b.T, a.T, rtol=1e-12)
+    with pytest.raises(ValueError, match="multiple of the number of devices"):
+        Runner(alpha=0.3, dim=2, particles=8, realisations=3, devices=jax.devices()[:2])
+
+
+def test_blocks_with_first_realisation_concatenate_to_the_whole_run():
+    # the multi-host route without jax.distributed (docs/performance.md): host k runs a block of realisations
+    r_all, rec_all = _run(None)
+    blocks = []
+    for first in (0, 3):
+        r = Runner(alpha=0.3, dim=2, particles=32, realisations=3, seed=3, progress=False, first_realisation=first)
+        blocks.append(execute(_programme(), r, CAL["c"]))
+    for k, rec in enumerate(rec_all):
+        for key in ("T", "a2", "s"):
+            np.testing.assert_array_equal(rec[key], np.concatenate([b[k][key] for b in blocks], axis=0))
