@@ -53,6 +53,13 @@ def run_alpha(alpha, *, particles, realisations, F, tau_max, outputs, seed, dim=
     cal = res.meta["calibration"]
     a2_ini_meas = float(res.a2[0])
     raw = np.asarray(theory.hump(res.tau, a2h_th, a2s_th, B_th))
+    # The paper's route (Fig. 4 inset): the log-slope of a2 - a2_s with a2_s from (1.10), not measured.
+    from granular_jax.fit import decay_from_saved_run, fit_exponential
+
+    tau_d, per_r, _ = decay_from_saved_run(path)
+    m_d, e_d = per_r.mean(0), per_r.std(0, ddof=1) / math.sqrt(per_r.shape[0])
+    sel = tau_d <= 3.0 / (4 * float(theory.B_explicit(alpha, dim)))
+    B_log_th, B_log_th_err = fit_exponential(tau_d[sel], m_d[sel], e_d[sel], float(theory.a2_steady(alpha, dim)), m_d[0])
     B_used = fit.B if fit is not None else math.nan
     improved = np.asarray(theory.hump(res.tau, a2h_th, a2s_th, B_used))
     improved_da2 = np.asarray(theory.hump(res.tau, a2_ini_meas, cal["a2_steady"], B_used))
@@ -86,6 +93,8 @@ def run_alpha(alpha, *, particles, realisations, F, tau_max, outputs, seed, dim=
         "a2_steady_fit": fit.a2_steady_fit if fit else None,
         "a2_steady_fit_err": fit.a2_steady_fit_err if fit else None,
         "B_exponential": fit.B_exponential if fit else None,
+        "B_log_slope_theory_a2s": B_log_th,
+        "B_log_slope_theory_a2s_err": B_log_th_err,
         "chi2_dof": fit.chi2_dof if fit else None,
         "window": list(fit.window) if fit else None,
         "B_eqB": B_th,
@@ -170,17 +179,19 @@ def plot_a2_decay(r, path):
 
 def table1_markdown(results):
     lines = [
-        "| alpha | B from DSMC (here) | B from DSMC (paper) | B from (1.15) | B from (eq:B) | (here - paper) / sigma | N x M |",
-        "|---|---|---|---|---|---|---|",
+        "| alpha | B from DSMC (here) | B, paper's route (log-slope, a2_s of (1.10)) | B from DSMC (paper) | B from (1.15) | B from (eq:B) | (here - paper) / sigma | N x M |",
+        "|---|---|---|---|---|---|---|---|",
     ]
     for r in results:
         p = r["B_paper_dsmc"]
         if r["B_fit"] is None:
-            lines.append(f"| {r['alpha']} | fit failed | {p} | {r['B_gmt12']:.3f} | {r['B_eqB']:.3f} | | {r['particles']} x {r['realisations']} |")
+            lines.append(f"| {r['alpha']} | fit failed | | {p} | {r['B_gmt12']:.3f} | {r['B_eqB']:.3f} | | {r['particles']} x {r['realisations']} |")
             continue
         pull = f"{(r['B_fit'] - p) / r['B_fit_err']:+.1f}" if p is not None else ""
         lines.append(
-            f"| {r['alpha']} | {r['B_fit']:.3f} ± {r['B_fit_err']:.3f} | {p if p is not None else ''} | {r['B_gmt12']:.3f} | "
+            f"| {r['alpha']} | {r['B_fit']:.3f} ± {r['B_fit_err']:.3f} | "
+            + (f"{r['B_log_slope_theory_a2s']:.3f} ± {r['B_log_slope_theory_a2s_err']:.3f}" if r.get("B_log_slope_theory_a2s") else "")
+            + f" | {p if p is not None else ''} | {r['B_gmt12']:.3f} | "
             f"{r['B_eqB']:.3f} | {pull} | {r['particles']} x {r['realisations']} |"
         )
     return "\n".join(lines) + "\n"
