@@ -22,6 +22,9 @@ import numpy as np
 
 from . import theory
 from .programme import (
+    SUPPORTED_DIMS,
+    check_alpha,
+    check_dim,
     Drive,
     Duration,
     GaussianKick,
@@ -50,25 +53,8 @@ __all__ = [
     "optimal_waiting_time",
 ]
 
-SUPPORTED_DIMS = (2, 3)
 STIFF_B = 20.0
 MAX_B_SONINE = 3e5  # alpha ~ 1 - 1e-6 (d = 2): beyond it the event root-finds fail
-
-
-def check_alpha(alpha) -> float:
-    try:
-        a = float(alpha)
-    except (TypeError, ValueError):
-        raise ProgrammeError(f"alpha must be a number in [0, 1], got {alpha!r}") from None
-    if math.isnan(a) or not 0.0 <= a <= 1.0:
-        raise ProgrammeError(f"alpha must be in [0, 1], got {alpha}")
-    return a
-
-
-def check_dim(dim) -> int:
-    if dim not in SUPPORTED_DIMS:
-        raise ProgrammeError(f"dim must be one of {SUPPORTED_DIMS}, got {dim}")
-    return int(dim)
 
 
 def _xi2(model: SonineModel, T_s: float):

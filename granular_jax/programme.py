@@ -40,11 +40,34 @@ __all__ = [
     "Programme",
     "kovacs_programme",
     "ProgrammeError",
+    "check_alpha",
+    "check_dim",
+    "SUPPORTED_DIMS",
 ]
 
 
 class ProgrammeError(ValueError):
     """A programme that cannot be run; the message names the argument and the allowed range."""
+
+
+SUPPORTED_DIMS = (2, 3)
+
+
+def check_alpha(alpha) -> float:
+    """The restitution coefficient as a float in [0, 1], or a one-line error naming it."""
+    try:
+        a = float(alpha)
+    except (TypeError, ValueError):
+        raise ProgrammeError(f"alpha must be a number in [0, 1], got {alpha!r}") from None
+    if math.isnan(a) or not 0.0 <= a <= 1.0:
+        raise ProgrammeError(f"alpha must be in [0, 1], got {alpha}")
+    return a
+
+
+def check_dim(dim) -> int:
+    if dim not in SUPPORTED_DIMS:
+        raise ProgrammeError(f"dim must be one of {SUPPORTED_DIMS}, got {dim}")
+    return int(dim)
 
 
 def _finite_nonneg(name, x, allow_inf=False):

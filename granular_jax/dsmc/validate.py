@@ -2,22 +2,16 @@
 
 from __future__ import annotations
 
-import math
 
+from ..programme import check_alpha, check_dim
 from .state import SCHEMES
 
 __all__ = ["check_settings"]
 
 
 def check_settings(*, alpha, dim, particles, realisations, dtype="float32", scheme="lazy"):
-    try:
-        a = float(alpha)
-    except (TypeError, ValueError):
-        raise ValueError(f"alpha must be a number in [0, 1], got {alpha!r}") from None
-    if math.isnan(a) or not 0 <= a <= 1:
-        raise ValueError(f"alpha must be in [0, 1], got {alpha}")
-    if dim not in (2, 3):
-        raise ValueError(f"dim must be 2 or 3, got {dim}")
+    a = check_alpha(alpha)  # ProgrammeError is a ValueError
+    check_dim(dim)
     if int(particles) != particles or particles < 2:
         raise ValueError(f"particles must be an integer >= 2, got {particles}")
     if particles >= 2**31 // 4:
