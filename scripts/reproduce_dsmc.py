@@ -26,6 +26,7 @@ import math
 import os
 import sys
 import time
+from types import SimpleNamespace
 
 import numpy as np
 
@@ -34,16 +35,39 @@ PAPER_B_DSMC = {0.0: 1.802, 0.3: 1.920, 0.8: 2.440}  # Table I, first row: shown
 
 def run_alpha(alpha, *, particles, realisations, F, tau_max, outputs, seed, dim=2, outdir=".", dtype="float32",
               progress=False, window=None, n_bootstrap=200, calibration=None):
-    from granular_jax import dsmc, theory
-    from granular_jax.fit import fit_B_saved_run
+    from granular_jax import dsmc
     from granular_jax.programme import kovacs_programme
 
     prog = kovacs_programme("cooling", 0.0, temperature_change=F, tau_max=tau_max, n_outputs=outputs)
     path = os.path.join(outdir, f"run_alpha{alpha}.npz")
     t0 = time.perf_counter()
-    res = dsmc.run_programme(prog, alpha=alpha, dim=dim, particles=particles, realisations=realisations,
-                             key_seed=seed, dtype=dtype, out=path, progress=progress, **(calibration or {}))
+    dsmc.run_programme(prog, alpha=alpha, dim=dim, particles=particles, realisations=realisations,
+                       key_seed=seed, dtype=dtype, out=path, progress=progress, **(calibration or {}))
     wall = time.perf_counter() - t0
+    return summarise(path, wall=wall, window=window, n_bootstrap=n_bootstrap)
+
+
+def summarise(path, *, wall=None, window=None, n_bootstrap=200):
+    """Everything the figures and tables need, from a saved run (also for runs made earlier)."""
+    from granular_jax import theory
+    from granular_jax.dsmc.io import load_run
+    from granular_jax.fit import fit_B_saved_run
+
+    header = load_run(path)["header"]
+    st, rd = header["settings"], header["result"]
+    alpha, dim, seed = st["alpha"], st["dim"], st["seed"]
+    particles, realisations = st["particles"], st["realisations"]
+    F = header["programme"]["meta"].get("temperature_change")
+    nan = lambda v: math.nan if v is None else v  # noqa: E731
+
+    arr = lambda k: np.asarray([nan(v) for v in rd[k]], float)  # noqa: E731
+    res = SimpleNamespace(  # the saved KovacsResult, as arrays
+        tau=np.asarray(rd["tau"], float), beta_minus_1=arr("beta_minus_1"), beta_minus_1_err=arr("beta_minus_1_err"),
+        a2=arr("a2"), a2_err=arr("a2_err"), extremum=rd["extremum"], A2_ini=rd.get("A2_ini"),
+        A2_ini_err=rd.get("A2_ini_err"), meta={"calibration": header["calibration"]},
+    )
+    if wall is None:
+        wall = rd.get("wall_s")
     try:
         fit = fit_B_saved_run(path, window=window, n_bootstrap=n_bootstrap, seed=seed)
     except ValueError as e:  # too little data for a fit (e.g. --quick at alpha = 0.8): say so, keep the run
@@ -210,12 +234,19 @@ def main(argv=None):
     ap.add_argument("--outdir", default="docs/results")
     ap.add_argument("--quick", action="store_true", help="tiny size (the tests run this)")
     ap.add_argument("--progress", action="store_true")
+    ap.add_argument("--from-runs", nargs="+", default=None, metavar="NPZ",
+                    help="rebuild the figures and tables from runs saved earlier (no new simulation)")
     args = ap.parse_args(argv)
     if args.quick:
         args.particles, args.realisations, args.outputs, args.tau_max = 64, 64, 16, 1.0
     os.makedirs(args.outdir, exist_ok=True)
     results = []
-    for a in args.alphas:
+    for path in args.from_runs or []:
+        r = summarise(path)
+        B0 = r["B_eqB"]
+        r["window_dependence"] = window_dependence(path, [(0.0, 2.0 / (4 * B0)), (0.0, 3.0 / (4 * B0)), (0.0, 4.0 / (4 * B0)), (0.05, 3.0 / (4 * B0))])
+        results.append(r)
+    for a in ([] if args.from_runs else args.alphas):
         r = run_alpha(a, particles=args.particles, realisations=args.realisations, F=args.temperature_change,
                       tau_max=args.tau_max, outputs=args.outputs, seed=args.seed, outdir=args.outdir,
                       dtype=args.dtype, progress=args.progress, n_bootstrap=50 if args.quick else 200,
