@@ -152,18 +152,7 @@ def _seed_state(s, seed):
 
 @njit(inline="always")
 def _next_u64(s):
-    s0 = s[0]
-    s1 = s[1]
-    s2 = s[2]
-    s3 = s[3]
-    result = _rotl(s0 + s3, 23) + s0
-    t = s1 << _U17
-    s2 ^= s0
-    s3 ^= s1
-    s1 ^= s2
-    s0 ^= s3
-    s2 ^= t
-    s3 = _rotl(s3, 45)
+    result, s0, s1, s2, s3 = _next_sc(s[0], s[1], s[2], s[3])
     s[0] = s0
     s[1] = s1
     s[2] = s2
