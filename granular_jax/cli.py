@@ -110,6 +110,7 @@ def _kovacs_programme(args):
         temperature_change=args.temperature_change,
         tau_max=args.tau_max,
         n_outputs=args.outputs,
+        s_max=getattr(args, "s_max", None),
     )
 
 
@@ -290,6 +291,9 @@ def _add_programme_options(k):
                    help="F = T(t_w)/T_s(xi0), strictly between R and 1 (default 0.01 if R = 0, 2 if R = inf, sqrt(R) otherwise)")
     k.add_argument("--tau-max", type=_float("tau-max"), default=5.0, help="output range after t_w in tau (default 5)")
     k.add_argument("--outputs", type=int, default=201, help="number of output times (default 201)")
+    k.add_argument("--s-max", type=_float("s-max"), default=None,
+                   help="dsmc only: outputs after t_w on a grid of collisions per particle s = 2 n_acc/N from 0 to "
+                        "S (instead of tau); the final stage ends at s = S")
 
 
 def build_parser():

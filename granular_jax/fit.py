@@ -294,6 +294,8 @@ def decay_from_saved_run(path):
     T_s = header["stages"][k]["T_s"]
     alpha, dim = header["settings"]["alpha"], header["settings"]["dim"]
     tau = np.asarray(run[f"stage{k}_t"]) * float(theory.zeta0(alpha, dim)) * math.sqrt(T_s) / 2
+    if tau.ndim == 2:  # a grid in collisions per particle: each realisation's own times; fit at their mean
+        tau = tau.mean(axis=0)
     a2 = np.asarray(run[f"stage{k}_a2"], float)  # (realisations, K), as dsmc.io writes it
     if a2.ndim != 2 or a2.shape[1] != len(tau):
         raise ValueError(f"saved run {path}: per-realisation a2 has shape {a2.shape}, expected (realisations, {len(tau)})")

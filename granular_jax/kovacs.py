@@ -63,6 +63,8 @@ def _xi2(model: SonineModel, T_s: float):
 
 
 def _stage_time(model, end: Duration, T_s, alpha):
+    if end.s is not None:
+        raise ProgrammeError("a duration in collisions per particle (s) is supported by the dsmc engine only")
     if end.t is not None:
         return end.t
     if T_s <= 0:
@@ -173,7 +175,8 @@ def run_programme(
     if T_s <= 0 or alpha == 1.0:
         raise ProgrammeError("the final stage needs a drive with T_s > 0 and alpha < 1 (its outputs are in tau of (1.18))")
     if final.output_unit != "tau":
-        raise ProgrammeError("the theory and sonine engines report the final stage in tau")
+        raise ProgrammeError("the theory and sonine engines report the final stage in tau "
+                             "(outputs in t or s need the dsmc engine)")
     if not (isinstance(final.end, Duration) and final.end.tau is not None):
         raise ProgrammeError("the final stage must end after a Duration(tau=...) for the theory and sonine engines")
     taus = np.asarray(final.outputs if final.outputs else np.linspace(0, final.end.tau, 201))

@@ -121,18 +121,19 @@ class MatchTemperature:
 
 @dataclass(frozen=True)
 class Duration:
-    """End after a fixed time: physical `t`, or rescaled `tau` of the stage's drive (1.18)."""
+    """End after a fixed time: physical `t`, rescaled `tau` of the stage's drive (1.18), or (DSMC only)
+    `s` collisions per particle, s = 2 x accepted collisions / N (each realisation at its own time)."""
 
     t: float | None = None
     tau: float | None = None
+    s: float | None = None
 
     def __post_init__(self):
-        if (self.t is None) == (self.tau is None):
-            raise ProgrammeError("Duration takes exactly one of t or tau")
-        if self.t is not None:
-            object.__setattr__(self, "t", _finite_nonneg("duration t", self.t))
-        else:
-            object.__setattr__(self, "tau", _finite_nonneg("duration tau", self.tau))
+        given = [k for k in ("t", "tau", "s") if getattr(self, k) is not None]
+        if len(given) != 1:
+            raise ProgrammeError("Duration takes exactly one of t, tau or s")
+        k = given[0]
+        object.__setattr__(self, k, _finite_nonneg(f"duration {k}", getattr(self, k)))
 
 
 @dataclass(frozen=True)
@@ -181,8 +182,9 @@ class GaussianKick:
 class Stage:
     """One stage: a drive, an end condition, an optional action, optional outputs.
 
-    `outputs` are times (in the unit of `output_unit`: "tau" of this stage's drive,
-    or "t") counted from the stage's start, at which engines record the state.
+    `outputs` are times (in the unit of `output_unit`: "tau" of this stage's drive, "t",
+    or "s", collisions per particle, DSMC only) counted from the stage's start, at which engines
+    record the state. Outputs in s go with a stage that ends after `Duration(s=...)`, and vice versa.
     """
 
     drive: Drive | MatchTemperature
@@ -198,8 +200,14 @@ class Stage:
             raise ProgrammeError("outputs must be non-negative times")
         if any(b <= a for a, b in zip(out, out[1:])):
             raise ProgrammeError("outputs must be strictly increasing")
-        if self.output_unit not in ("tau", "t"):
-            raise ProgrammeError(f"output_unit must be 'tau' or 't', got {self.output_unit!r}")
+        if self.output_unit not in ("tau", "t", "s"):
+            raise ProgrammeError(f"output_unit must be 'tau', 't' or 's', got {self.output_unit!r}")
+        by_count = isinstance(self.end, Duration) and self.end.s is not None
+        if by_count != (self.output_unit == "s") and (out or by_count):
+            raise ProgrammeError("outputs in s (collisions per particle) need a stage that ends after Duration(s=...), "
+                                 "and such a stage needs its outputs in s")
+        if by_count and out and out[-1] > self.end.s * (1 + 1e-12):
+            raise ProgrammeError(f"outputs go to s = {out[-1]}, past the stage's end at s = {self.end.s}")
         object.__setattr__(self, "outputs", out)
 
 
@@ -297,6 +305,7 @@ def kovacs_programme(
     outputs: tuple[float, ...] | None = None,
     n_outputs: int = 201,
     relax_tau: float = 5.0,
+    s_max: float | None = None,
 ) -> Programme:
     """The Kovacs programme of Sec. III, cooling or heating.
 
@@ -312,6 +321,8 @@ def kovacs_programme(
       crossing, then rescaled to exactly F); the final drive has T_s = F.
       For R = inf the window is one Gaussian kick from 1 to F.
     - `tau_max`, `outputs`: the output grid after t_w, in the final drive's tau.
+    - `s_max` (DSMC only): the output grid after t_w in collisions per particle instead, s from 0 to
+      `s_max` (`n_outputs` points, or `outputs` in s); the final stage then ends at s = s_max.
 
     T_s(xi0) = 1 sets the temperature unit.
     """
@@ -329,11 +340,17 @@ def kovacs_programme(
     tau_max = float(tau_max)
     if not (0 < tau_max < math.inf):
         raise ProgrammeError(f"tau-max must be in (0, inf), got {tau_max}")
+    if s_max is not None:
+        s_max = _finite_nonneg("s-max", s_max)
+        if s_max == 0:
+            raise ProgrammeError("s-max must be > 0")
     if outputs is None:
-        outputs = default_output_grid(tau_max, n_outputs)
+        outputs = default_output_grid(tau_max if s_max is None else s_max, n_outputs)
 
     initial = SteadyState(T_s=1.0, relax_tau=relax_tau)
     meta = {"protocol": protocol, "temperature_ratio": R, "tau_max": tau_max}
+    if s_max is not None:
+        meta["s_max"] = s_max
 
     if tau_w is not None:
         tau_w = _finite_nonneg("tau-w", tau_w)
@@ -344,7 +361,7 @@ def kovacs_programme(
             )
         meta["tau_w"] = tau_w
         window = Stage(Drive(T_s=R), Duration(tau=tau_w), name="window")
-        final = Stage(MatchTemperature(None), Duration(tau=tau_max), outputs=outputs, name="final")
+        final = _final_stage(MatchTemperature(None), tau_max, s_max, outputs)
         return Programme(initial, (window, final), meta)
 
     F = _finite_nonneg("temperature-change", temperature_change, allow_inf=False)
@@ -357,5 +374,11 @@ def kovacs_programme(
         window = Stage(Drive(T_s=1.0), Duration(t=0.0), action=GaussianKick(T=F), name="window")
     else:
         window = Stage(Drive(T_s=R), TemperatureCrossing(T=F), action=RescaleTo(T=F), name="window")
-    final = Stage(MatchTemperature(target=F), Duration(tau=tau_max), outputs=outputs, name="final")
+    final = _final_stage(MatchTemperature(target=F), tau_max, s_max, outputs)
     return Programme(initial, (window, final), meta)
+
+
+def _final_stage(drive, tau_max, s_max, outputs):
+    if s_max is None:
+        return Stage(drive, Duration(tau=tau_max), outputs=outputs, name="final")
+    return Stage(drive, Duration(s=s_max), outputs=outputs, output_unit="s", name="final")

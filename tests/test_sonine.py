@@ -215,9 +215,9 @@ def test_programme_validation():
 
     with pytest.raises(ProgrammeError, match="drive T_s"):
         Drive(T_s=-1.0)
-    with pytest.raises(ProgrammeError, match="exactly one of t or tau"):
+    with pytest.raises(ProgrammeError, match="exactly one of t, tau or s"):
         Duration(t=1.0, tau=1.0)
-    with pytest.raises(ProgrammeError, match="exactly one of t or tau"):
+    with pytest.raises(ProgrammeError, match="exactly one of t, tau or s"):
         Duration()
     with pytest.raises(ProgrammeError, match="> 0"):
         TemperatureCrossing(T=0.0)

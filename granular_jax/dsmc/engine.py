@@ -38,7 +38,7 @@ def n_words(d: int) -> int:
     return 2 + 3 * d
 
 
-def _step(cfg: Config, state: Ensemble, alpha, xi2, target, T_cross):
+def _step(cfg: Config, state: Ensemble, alpha, xi2, target, T_cross, n_stop):
     R, N, d1 = state.vs.shape
     d = d1 - 1
     dt = state.vs.dtype.type
@@ -140,6 +140,13 @@ def _step(cfg: Config, state: Ensemble, alpha, xi2, target, T_cross):
         changes["done"] = state.done | crossed
         changes["t_stop"] = jnp.where(crossed, t_c, state.t_stop)
 
+    if cfg.count_stop:
+        # an output on the grid of collisions per particle: stop right after the accepted collision that
+        # brings the stage's count to n_stop, at that collision's time (the sync brings the noise there)
+        reached = acc & (n_acc >= n_stop)
+        changes["done"] = changes.get("done", state.done) | reached
+        changes["t_stop"] = jnp.where(reached, t_c, changes.get("t_stop", state.t_stop))
+
     return eqx_replace(state, **changes)
 
 
@@ -150,7 +157,7 @@ def eqx_replace(state, **changes):
     return eqx.tree_at(lambda s: [getattr(s, n) for n in names], state, [changes[n] for n in names])
 
 
-def _advance(state: Ensemble, alpha, xi2, target, T_cross, max_iter, cfg: Config):
+def _advance(state: Ensemble, alpha, xi2, target, T_cross, n_stop, max_iter, cfg: Config):
     TRACE_COUNT["advance"] += 1
     dt = state.vs.dtype
     alpha = jnp.asarray(alpha, dt)
@@ -164,20 +171,21 @@ def _advance(state: Ensemble, alpha, xi2, target, T_cross, max_iter, cfg: Config
 
     def body(carry):
         s, it = carry
-        return _step(cfg, s, alpha, xi2, target, T_cross), it + 1
+        return _step(cfg, s, alpha, xi2, target, T_cross, n_stop), it + 1
 
     state, it = jax.lax.while_loop(cond, body, (state, jnp.asarray(0, jnp.int32)))
     return state, it, active_any(state)
 
 
 @functools.partial(jax.jit, static_argnames=("cfg",))
-def advance(state: Ensemble, alpha, xi2, target, T_cross, max_iter, *, cfg: Config):
-    """Run candidates until every realisation is past `target` (or crossed), or `max_iter` iterations.
+def advance(state: Ensemble, alpha, xi2, target, T_cross, n_stop, max_iter, *, cfg: Config):
+    """Run candidates until every realisation is past `target` (or crossed, or, with `cfg.count_stop`, has
+    `n_stop` (R,) accepted collisions since the stage start), or `max_iter` iterations.
 
     A pause at `max_iter` leaves the state exactly as if the loop had gone on:
     chunking never changes a trajectory.
     """
-    return _advance(state, alpha, xi2, target, T_cross, max_iter, cfg)
+    return _advance(state, alpha, xi2, target, T_cross, n_stop, max_iter, cfg)
 
 
 @functools.partial(jax.jit, static_argnames=("cfg",))
@@ -253,13 +261,13 @@ def sharded(mesh, axis: str = "r"):
 
     r, s = P(axis), P()
 
-    def adv(state, alpha, xi2, target, T_cross, max_iter, *, cfg):
-        def local(st, a, x, tg, tc, mi):
-            st, it, more = _advance(st, a, x, tg, tc, mi, cfg)
+    def adv(state, alpha, xi2, target, T_cross, n_stop, max_iter, *, cfg):
+        def local(st, a, x, tg, tc, ns, mi):
+            st, it, more = _advance(st, a, x, tg, tc, ns, mi, cfg)
             return st, it[None], more[None]
 
-        f = jax.shard_map(local, mesh=mesh, in_specs=(r, s, r, r, r, s), out_specs=(r, r, r), check_vma=False)
-        return f(state, alpha, xi2, target, T_cross, max_iter)
+        f = jax.shard_map(local, mesh=mesh, in_specs=(r, s, r, r, r, r, s), out_specs=(r, r, r), check_vma=False)
+        return f(state, alpha, xi2, target, T_cross, n_stop, max_iter)
 
     def syn(state, xi2, t_sync, extra_var, *, cfg):
         f = jax.shard_map(lambda st, x, ts, ev: _synchronise(st, x, ts, ev, cfg), mesh=mesh,

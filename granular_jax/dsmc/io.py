@@ -6,7 +6,8 @@ Layout (numpy `.npz`, readable with `numpy.load(path, allow_pickle=False)`):
   "programme": Programme.to_dict(), "settings": {alpha, dim, particles, realisations, seed, dtype,
   scheme}, "calibration": {...}, "stages": [{"name", "T_s", "outputs"}], "result": KovacsResult.to_dict(),
   "arrays": {name: description}}.
-- per stage k with outputs: `stage{k}_t` (K,) physical time from the stage start per output,
+- per stage k with outputs: `stage{k}_t` (K,) physical time from the stage start per output
+  ((R, K), each realisation's own time, for a grid in collisions per particle s),
   `stage{k}_T` (R, K) per-realisation temperature, `stage{k}_a2` (R, K) per-realisation a2
   estimator, `stage{k}_s` (R, K) collisions per particle since the stage start.
 - `final_velocities` (R, N, d) physical velocities at the end of the run (float32 or float64):
@@ -35,7 +36,8 @@ def save_run(path, *, programme, runner, records, calibration, result=None):
         if np.size(rec["t"]):
             for name in ("t", "T", "a2", "s"):
                 arrays[f"stage{k}_{name}"] = np.asarray(rec[name])
-            desc[f"stage{k}_t"] = "physical time from the stage start, per output"
+            desc[f"stage{k}_t"] = ("per-realisation physical time from the stage start (R, K), grid in s"
+                                   if np.ndim(rec["t"]) == 2 else "physical time from the stage start, per output")
             desc[f"stage{k}_T"] = "per-realisation temperature (R, K)"
             desc[f"stage{k}_a2"] = "per-realisation a2 estimator (R, K)"
             desc[f"stage{k}_s"] = "collisions per particle since the stage start (R, K)"

@@ -123,7 +123,9 @@ def execute(programme: Programme, runner: Runner, c: float | None, *, record_all
         records.append(rec)
         bar = _bar(runner.progress, stage.name or "stage")
         try:
-            if isinstance(stage.end, Duration):
+            if isinstance(stage.end, Duration) and stage.end.s is not None:
+                _run_counts(stage, runner, rec, bar)
+            elif isinstance(stage.end, Duration):
                 t_end = _t_of(stage.end.t if stage.end.t is not None else stage.end.tau,
                               "t" if stage.end.t is not None else "tau", T_s, a, d, "the duration")
                 outs = [_t_of(x, stage.output_unit, T_s, a, d, "outputs") for x in stage.outputs]
@@ -163,10 +165,41 @@ def execute(programme: Programme, runner: Runner, c: float | None, *, record_all
                 bar.close()
         for k in ("T", "a2", "s", "gs2"):
             rec[k] = np.asarray(rec[k]).T.reshape(runner.R, -1) if rec[k] else np.zeros((runner.R, 0))
-        rec["t"] = np.asarray(rec["t"])
+        # (K,) on a time grid; (R, K) on a grid in s (each realisation reaches s_k at its own time)
+        rec["t"] = np.asarray(rec["t"]).T.reshape(runner.R, -1) if rec.get("by_count") else np.asarray(rec["t"])
         if runner.interrupted:
             break
     return records
+
+
+def counts_for(s_values, N):
+    """Accepted-collision counts n with 2 n / N = s, rounded to the nearest count."""
+    return [int(round(x * N / 2)) for x in s_values]
+
+
+def _run_counts(stage, runner, rec, bar):
+    """A stage on a grid of collisions per particle: every realisation stops right after its accepted
+    collision number n_k = s_k N / 2 of the stage (at its own time), is synchronised there and recorded;
+    the stage ends at Duration(s) the same way."""
+    N = runner.N
+    outs = counts_for(stage.outputs, N)
+    n_end = counts_for([stage.end.s], N)[0]
+    out_set = set(outs)
+    rec["by_count"] = True
+    rec["s_grid"] = np.asarray(stage.outputs, float)
+    for n in sorted(set(outs + [n_end])):
+        if np.all(runner.accepted() >= n):  # already there (s = 0, or two outputs rounding to one count)
+            m = runner.sync(runner.t0)
+        else:
+            runner.run_until(np.inf, n_stop=n, bar=bar)
+            m = runner.sync(None)
+            runner.clear_stops()
+        if n in out_set:
+            for _ in range(outs.count(n)):
+                rec["t"].append(m["t"])
+                for k in ("T", "a2", "gs2"):
+                    rec[k].append(m[k])
+                rec["s"].append(2.0 * m["n_acc"] / N)
 
 
 def _get_calibration(calibration, *, alpha, dim, particles, scheme, dtype, progress, **cal_kw):
@@ -249,6 +282,10 @@ def kovacs_result(final, programme, runner, cal, *, n_boot=100, wall=None, compl
     T_s = final["T_s"]
     z0 = float(theory.zeta0(a, d))
     tau = np.asarray(final["t"]) * z0 * math.sqrt(T_s) / 2 if T_s > 0 else np.asarray(final["t"])
+    by_count = tau.ndim == 2  # a grid in s: each realisation reached s_k at its own tau
+    tau_r = tau
+    if by_count:
+        tau = tau.mean(axis=0) if tau.shape[0] else np.zeros(tau.shape[1])
     T, a2 = final["T"], final["a2"]
     K = tau.size
     c_rel = 0.0 if cal is None else cal["c_err"] / cal["c"] / 2
@@ -312,6 +349,10 @@ def kovacs_result(final, programme, runner, cal, *, n_boot=100, wall=None, compl
                         "bias about -(2 + (d+12) a2)/(d N)",
         "a2_bias_estimate": float(obs.a2_bias(a2m[-1], d, N)) if K else None,
         "collisions_per_particle": (np.mean(final["s"], axis=0) if K else np.zeros(0)),
+        # "tau" (the grid is tau or t) or "s": then `tau` is each output's mean over realisations of the
+        # tau at which the realisation reached s_k, and `tau_spread` its standard deviation
+        "output_grid": "s" if by_count else "time",
+        "tau_spread": (np.std(tau_r, axis=0) if by_count and K else None),
         "T_err": Te,
         "candidates": runner.candidates,
         "majorant_violations": runner.majorant_violations(),

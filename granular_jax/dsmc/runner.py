@@ -126,10 +126,11 @@ class Runner:
             raise ValueError(f"drive xi^2 must be finite and >= 0, got {xi2}")
         self.xi2 = float(xi2)
 
-    def _cfg(self, crossing=0):
+    def _cfg(self, crossing=0, count_stop=False):
         import dataclasses
 
-        return dataclasses.replace(self.base_cfg, noise=self.xi2 > 0, crossing=int(crossing))
+        return dataclasses.replace(self.base_cfg, noise=self.xi2 > 0, crossing=int(crossing),
+                                   count_stop=bool(count_stop))
 
     def _xi2_int(self):
         return jnp.asarray(self.xi2 / self.scale**3, self.np_dtype)
@@ -140,10 +141,12 @@ class Runner:
         zi = jnp.zeros((self.R,), jnp.int32)
         self.state = self._place(engine.eqx_replace(s, n_acc=zi, n_cand=zi, done=jnp.zeros((self.R,), bool)))
 
-    def run_until(self, t_target, *, crossing=0, T_cross=None, bar=None):
+    def run_until(self, t_target, *, crossing=0, T_cross=None, n_stop=None, bar=None):
         """Advance every realisation to stage-relative physical time `t_target` (scalar or (R,)),
-        or, with crossing = -1/+1, until its T falls below / rises above `T_cross`."""
-        cfg = self._cfg(crossing)
+        or, with crossing = -1/+1, until its T falls below / rises above `T_cross`, or, with `n_stop`
+        (int), until its count of accepted collisions since the stage start reaches `n_stop`
+        (each realisation then stops right after that collision: `sync(None)` synchronises there)."""
+        cfg = self._cfg(crossing, count_stop=n_stop is not None)
         tt = np.broadcast_to(np.asarray(t_target, float), (self.R,))
         target = np.where(np.isinf(tt), np.inf, (tt - self.t0) * self.scale)
         target = jnp.asarray(target, self.np_dtype)
@@ -152,8 +155,9 @@ class Runner:
         alpha = jnp.asarray(self.alpha, self.np_dtype)
         xi2 = self._xi2_int()
         max_iter = jnp.asarray(self.chunk, jnp.int32)
+        ns = jnp.full((self.R,), np.iinfo(np.int32).max if n_stop is None else int(n_stop), jnp.int32)
         while True:
-            self.state, it, more = self._advance(self.state, alpha, xi2, target, Tc, max_iter, cfg=cfg)
+            self.state, it, more = self._advance(self.state, alpha, xi2, target, Tc, ns, max_iter, cfg=cfg)
             it = np.asarray(it).reshape(-1)  # one count per device when sharded
             self.candidates += int(np.sum(it)) * (self.R // it.size)
             if bar is not None:
@@ -184,6 +188,14 @@ class Runner:
         self.T = T
         self.a2 = np.asarray(a2, float)
         return {"T": T, "a2": self.a2, "n_acc": n_acc, "gs2": gs2, "t": self.t0.copy()}
+
+    def accepted(self):
+        """(R,) accepted collisions since the stage start."""
+        return np.asarray(self.state.n_acc)
+
+    def clear_stops(self):
+        """Let realisations stopped at a collision count (`run_until(n_stop=...)`) run on."""
+        self.state = self._place(engine.eqx_replace(self.state, done=jnp.zeros((self.R,), bool)))
 
     def rescale_to(self, T):
         """Velocities rescaled so that every realisation's T is exactly `T` (right after a sync)."""

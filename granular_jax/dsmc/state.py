@@ -31,6 +31,8 @@ class Config:
     - `noise`: False compiles a step with no thermostat work at all (xi = 0).
     - `crossing`: 0, or -1 / +1 to stop each realisation when its T falls below / rises above
       its threshold (tracks the kinetic energy and momentum incrementally).
+    - `count_stop`: stop each realisation after its accepted collision number `n_stop` of the stage
+      (outputs on a grid of collisions per particle s = 2 n_acc / N).
     """
 
     particles: int
@@ -38,6 +40,7 @@ class Config:
     scheme: str = "lazy"
     noise: bool = True
     crossing: int = 0
+    count_stop: bool = False
     kick_every: int = 1
     dtype: str = "float32"
 
@@ -79,8 +82,8 @@ class Ensemble(eqx.Module):
     kin: jax.Array  # (R,) sum |v|^2 (tracked only in crossing stages)
     mom: jax.Array  # (R, d) sum v (tracked only in crossing stages)
     sig_sum: jax.Array  # (R,) sum_i sig_i (tracked only in crossing stages)
-    done: jax.Array  # (R,) bool: crossed
-    t_stop: jax.Array  # (R,) internal time of the crossing
+    done: jax.Array  # (R,) bool: crossed (or reached its collision count)
+    t_stop: jax.Array  # (R,) internal time of the crossing (or of the collision that reached the count)
 
     @property
     def realisations(self) -> int:
