@@ -56,13 +56,33 @@ def steady_series(*, alpha, dim, particles, realisations, seed, dtype, scheme, t
     r.start_stage()
     n = max(1, int(round(tau / dtau)))
     Ts, a2s = [], []
-    for k in range(1, n + 1):
-        t = k * dtau * t_of_tau
-        r.run_until(t)
-        m = r.sync(t)
-        Ts.append(m["T"] / Ts_th)
-        a2s.append(m["a2"])
+    bar = _bar(r.progress, n, "steady state")
+    try:
+        for k in range(1, n + 1):
+            t = k * dtau * t_of_tau
+            r.run_until(t)
+            m = r.sync(t)
+            Ts.append(m["T"] / Ts_th)
+            a2s.append(m["a2"])
+            if bar is not None:
+                bar.update(1)
+    except KeyboardInterrupt:
+        # keep the outputs already taken (r.interrupted tells the caller); with none there is nothing to keep
+        if not Ts:
+            raise
+        r.interrupted = True
+    finally:
+        if bar is not None:
+            bar.close()
     return np.asarray(Ts).T, np.asarray(a2s).T, Ts_th, r
+
+
+def _bar(progress, total, desc):
+    if not progress:
+        return None
+    from tqdm import tqdm
+
+    return tqdm(total=total, desc=desc, unit=" output", leave=False, mininterval=0.5)
 
 
 def calibrate(*, alpha, dim, particles, scheme="lazy", dtype="float32", realisations=None, tau=None,
@@ -92,9 +112,11 @@ def calibrate(*, alpha, dim, particles, scheme="lazy", dtype="float32", realisat
                 return dict(disk[key])
         except (OSError, ValueError):
             pass
-    T, a2, Ts_th, _ = steady_series(alpha=alpha, dim=dim, particles=particles, realisations=p["realisations"],
+    T, a2, Ts_th, run = steady_series(alpha=alpha, dim=dim, particles=particles, realisations=p["realisations"],
                                     seed=CALIBRATION_SEED, dtype=dtype, scheme=scheme, tau=p["tau"],
                                     relax_tau=p["relax_tau"], dtau=p["dtau"], progress=progress)
+    if run.interrupted:  # a shorter calibration than its settings say must never be cached or used
+        raise KeyboardInterrupt
     Tr = T.mean(axis=1) * Ts_th  # physical T_s(xi = 1) per realisation = c
     ar = a2.mean(axis=1)
     R = Tr.size

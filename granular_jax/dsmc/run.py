@@ -385,6 +385,8 @@ def steady(*, alpha, dim, particles, realisations, seed=0, dtype="float32", sche
                                     progress=progress, chunk=chunk)
     Tm, Te = obs.mean_err(T.mean(axis=1))
     am, ae = obs.mean_err(a2.mean(axis=1))
+    if r.interrupted:  # Ctrl-C during sampling: the outputs taken so far, flagged
+        tau = T.shape[1] * dtau
     return {
         "a2": float(am),
         "a2_err": float(ae),
@@ -397,6 +399,7 @@ def steady(*, alpha, dim, particles, realisations, seed=0, dtype="float32", sche
         "alpha": alpha, "dim": dim, "particles": particles, "realisations": realisations, "seed": seed,
         "dtype": dtype, "scheme": scheme, "tau": tau, "relax_tau": relax_tau,
         "candidates": r.candidates, "majorant_violations": r.majorant_violations(),
+        "interrupted": bool(r.interrupted),
         "wall_s": time.perf_counter() - t0,
     }
 
@@ -431,10 +434,27 @@ def cool(*, alpha, dim, particles, realisations, seed=0, dtype="float32", s_rela
     ks = np.arange(1, n_rel + n_meas + 1)
     times = (2 / z0) * (np.exp(ks * dlnT / 2) - 1)
     Ts, a2s, ss, gs = [], [], [], []
-    for t in times:
-        r.run_until(t)
-        m = r.sync(t)
-        Ts.append(m["T"]); a2s.append(m["a2"]); ss.append(2.0 * m["n_acc"] / particles); gs.append(m["gs2"])
+    bar = None
+    if r.progress:
+        from tqdm import tqdm
+
+        bar = tqdm(total=times.size, desc="free cooling", unit=" output", leave=False, mininterval=0.5)
+    try:
+        for t in times:
+            r.run_until(t)
+            m = r.sync(t)
+            Ts.append(m["T"]); a2s.append(m["a2"]); ss.append(2.0 * m["n_acc"] / particles); gs.append(m["gs2"])
+            if bar is not None:
+                bar.update(1)
+    except KeyboardInterrupt:
+        # keep what was measured if the homogeneous cooling state was reached and 3 outputs taken in it
+        if len(Ts) < n_rel + 3:
+            raise
+        r.interrupted = True
+        s_measure = s_measure * (len(Ts) - n_rel) / n_meas
+    finally:
+        if bar is not None:
+            bar.close()
     T = np.asarray(Ts).T[:, n_rel - 1:]
     a2 = np.asarray(a2s).T[:, n_rel:]
     s = np.asarray(ss).T[:, n_rel - 1:]
@@ -467,5 +487,6 @@ def cool(*, alpha, dim, particles, realisations, seed=0, dtype="float32", s_rela
         "alpha": alpha, "dim": dim, "particles": particles, "realisations": realisations, "seed": seed,
         "dtype": dtype, "s_relax": s_relax, "s_measure": s_measure,
         "candidates": r.candidates, "majorant_violations": r.majorant_violations(),
+        "interrupted": bool(r.interrupted),
         "wall_s": time.perf_counter() - t0,
     }
