@@ -41,24 +41,38 @@ def _records(prog, R, chunk=20000, seed=4, scheme="lazy"):
     return execute(prog, r, CAL["c"])
 
 
+def _assert_same_realisations(a, b, k):
+    """Every stage's per-realisation records of realisations 0..k-1 bit-identical: outputs (T, a2, s, gs2),
+    the stage-end (crossing) times and the a2 at the stage start."""
+    assert len(a) == len(b)
+    for ra, rb in zip(a, b):
+        np.testing.assert_array_equal(ra["t"], rb["t"])
+        for key in ("T", "a2", "s", "gs2", "t_end", "a2_start"):
+            np.testing.assert_array_equal(ra[key][:k], rb[key][:k], err_msg=f"{ra['name']}: {key}")
+
+
 @pytest.mark.parametrize("scheme", ["lazy", "kicks"])
 def test_reproducible_and_independent_of_ensemble_size_and_chunk(scheme):
+    # Realisations 0..k (k + 1 = 3) of a programme that does not read the ensemble (relaxation, a crossing
+    # window with a per-realisation rescale, a final stage with outputs), under each noise scheme:
+    # bit-identical for the same seed twice, for chunk sizes 20000 and 97 (a chunk boundary is a pure
+    # pause), and when 4(k + 1) = 12 realisations run (under "kicks" the kick clock is per realisation).
     prog = _crossing_programme()
+    assert not prog.reads_ensemble
     k1 = 3
-    a = _records(prog, k1, scheme=scheme)[-1]
-    b = _records(prog, k1, scheme=scheme)[-1]
-    d = _records(prog, k1, chunk=97, scheme=scheme)[-1]
-    for key in ("T", "a2", "s"):
-        np.testing.assert_array_equal(a[key], b[key])  # same seed twice
-        np.testing.assert_array_equal(a[key], d[key])  # chunk size
-    if scheme == "lazy":  # (one scheme suffices here: the loop code is shared; saves compiles)
-        c = _records(prog, 4 * k1, scheme=scheme)[-1]
-        for key in ("T", "a2", "s"):
-            np.testing.assert_array_equal(a[key], c[key][:k1])  # k+1 vs 4(k+1) realisations
-    # every realisation starts the final stage exactly at T = 0.6 (rescaled at its own crossing)
-    np.testing.assert_allclose(a["T"][:, 0], 0.6, rtol=1e-6)  # float32 rounding of the re-measured T
+    a = _records(prog, k1, scheme=scheme)
+    _assert_same_realisations(a, _records(prog, k1, scheme=scheme), k1)  # same seed twice
+    _assert_same_realisations(a, _records(prog, k1, chunk=97, scheme=scheme), k1)  # chunk size
+    _assert_same_realisations(a, _records(prog, 4 * k1, scheme=scheme), k1)  # k+1 vs 4(k+1) realisations
+    final = a[-1]
+    assert final["T"].shape == (k1, 4) and np.all(a[1]["t_end"] > 0)  # outputs taken, crossings happened
+    # every realisation starts the final stage exactly at T = 0.6 (rescaled at its own crossing), with the
+    # a2 it had at its crossing (the rescale is a change of scale; a2 is scale-free), to float32 rounding
+    # of the re-measured moments (measured <= 2.4e-7 relative in T, <= 4.8e-7 in a2 over 12 realisations)
+    np.testing.assert_allclose(final["T"][:, 0], 0.6, rtol=1e-6)
+    np.testing.assert_allclose(final["a2"][:, 0], final["a2_start"], rtol=0, atol=16 * np.finfo(np.float32).eps)
     e = _records(prog, k1, seed=5, scheme=scheme)[-1]
-    assert not np.array_equal(a["T"], e["T"])
+    assert not np.array_equal(final["T"], e["T"])  # and the seed matters
 
 
 def test_changing_alpha_xi_or_seed_does_not_retrace():
@@ -136,6 +150,8 @@ def test_kovacs_hump_small(small_cal, tmp_path):
     # checks the pipeline and that the linear projection of beta - 1 on the theory's shape h(s) of
     # (eq:factorized3), A = sum h y / sum h^2 (theory: a2_HCS - a2_s ~ 0.09), agrees with the theory
     # within 3 jackknife standard errors (~0.065). The slow test requires the sign at 5 sigma.
+    # Measured (seed 1): A = 0.041(66) against 0.087; a2(t_w) bias-corrected 0.1432(37) against
+    # a2_HCS = 0.1524 (tolerance 0.030).
     f = tmp_path / "hump.npz"
     p = kovacs_programme("cooling", 0.0, temperature_change=0.01, tau_max=1.0, n_outputs=21, relax_tau=2.0)
     res = run_programme(p, alpha=0.3, dim=2, particles=256, realisations=1000, key_seed=1, calibration=small_cal,
@@ -153,15 +169,28 @@ def test_kovacs_hump_small(small_cal, tmp_path):
     A = amp(S / R)
     loo = np.array([amp((S - T[r]) / (R - 1)) for r in range(R)])
     A_err = np.sqrt((R - 1) / R * np.sum((loo - loo.mean()) ** 2))
-    a2_ini, a2_s = 0.152, small_cal["a2_steady"]
-    assert abs(A - (a2_ini - a2_s)) < 3 * A_err, (A, A_err, "theory", a2_ini - a2_s)
+    dA_theory = float(theory.a2_hcs(0.3, 2) - theory.a2_steady(0.3, 2))  # a2_ini - a2_s of (2.13)
+    assert abs(A - dA_theory) < 3 * A_err, (A, A_err, "theory", dA_theory)
     assert A_err < 0.1
     assert res.extremum["tau"] is not None and np.isfinite(res.extremum["beta_minus_1"])
     np.testing.assert_allclose(res.beta_minus_1[0], 0.0, atol=1e-6)  # every realisation rescaled to F
     assert res.A2_ini > 1.5  # a2 at t_w is near a2_HCS / a2_s = 2.3
-    # the reported a2 does not jump at the rescaling: it starts at a2_HCS
-    assert abs(res.a2[0] - 0.152) < 0.03
-
+    # The reported a2 does not jump at the rescaling: at the first output after t_w (tau = 0) it is the
+    # ensemble mean of the per-realisation a2 measured at t_w (before the rescale), to rounding: the
+    # per-realisation estimator is scale-free and no candidate has time <= 0 (float32 moments of
+    # velocities renormalised once more: a few float32 ulps of a2 + 1 per realisation).
+    assert res.tau[0] == 0
+    eps = 16 * np.finfo(np.float32).eps  # measured 1.4e-8 here; per realisation <= 4.8e-7 (reproducibility test)
+    np.testing.assert_allclose(res.a2[0], res.meta["a2_ini"], rtol=0, atol=eps)
+    np.testing.assert_allclose(np.mean(run["stage2_a2"][:, 0]), res.meta["a2_ini"], rtol=0, atol=eps)
+    # ... and a2(t_w) is a2_HCS (eq:a2hcs): the R = 0 window is free cooling over ~10 collisions per
+    # particle (T from 1 to F = 0.01), ~16 a2 relaxation times. Tolerance: the first-Sonine a2_HCS's
+    # accuracy at alpha = 0.3 (10%; docs/dsmc.md measures -3% to -8%) + 4 se of the bias-corrected mean
+    # (realisations independent; the O(1/N) estimator bias, -0.008 at N = 256, is removed).
+    a2_hcs = float(theory.a2_hcs(0.3, 2))
+    g = 1 / (1 - 14 / (2 * 256))  # d(bias-corrected)/d(raw) at d = 2, N = 256
+    a2_w, a2_w_err = res.meta["a2_ini_bias_corrected"], g * res.meta["a2_ini_err"]
+    assert abs(a2_w - a2_hcs) < 0.1 * a2_hcs + 4 * a2_w_err, (a2_w, a2_w_err, a2_hcs)
 
 
 def test_kicks_drive_change_matches_lazy():

@@ -480,6 +480,8 @@ def cool(*, alpha, dim, particles, realisations, seed=0, dtype="float32", s_rela
         "cooling_rate_collisions": float(rc),
         "cooling_rate_collisions_err": float(rc_err),
         "cooling_rate_sonine": float(lam * (1 + 3 * a2c / 16) / (1 - a2c / 16)),
+        # the same with the finite-N factor: pairs about the centre of mass have <g^2> = 2 d T N/(N - 1)
+        "cooling_rate_sonine_finite_N": float(lam * (1 + 3 * a2c / 16) / (1 - a2c / 16) * particles / (particles - 1)),
         "a2_bias_corrected": a2c,
         "a2_hcs_theory": float(theory.a2_hcs(alpha, dim)),
         "energy_balance": float(np.max(np.abs(
