@@ -293,7 +293,14 @@ def _add_programme_options(k):
     k.add_argument("--outputs", type=int, default=201, help="number of output times (default 201)")
     k.add_argument("--s-max", type=_float("s-max"), default=None,
                    help="dsmc only: outputs after t_w on a grid of collisions per particle s = 2 n_acc/N from 0 to "
-                        "S (instead of tau); the final stage ends at s = S")
+                        "S (instead of tau; --tau-max is then unused); the final stage ends at s = S")
+
+
+def _was_interrupted(result):
+    meta = getattr(result, "meta", None)
+    if isinstance(meta, dict) and meta.get("interrupted"):
+        return True
+    return isinstance(result, dict) and bool(result.get("interrupted"))
 
 
 def build_parser():
@@ -399,6 +406,9 @@ def main(argv=None):
                 raise CLIError(f"outputs must be >= 2, got {args.outputs}")
         result = args.func(args)
         _emit(result, getattr(args, "json", False), getattr(args, "text", lambda r: [json.dumps(r)]))
+        if _was_interrupted(result):  # what was computed is printed (and saved); the exit says it is partial
+            sys.stderr.write(f"granular-jax {args.command}: interrupted; partial results above\n")
+            return 130
     except (ProgrammeError, CLIError, ValueError, OSError) as e:
         msg = str(e).strip().splitlines()[0] if str(e).strip() else type(e).__name__
         sys.stderr.write(f"granular-jax {args.command}: error: {msg}\n")

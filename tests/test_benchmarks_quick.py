@@ -1,7 +1,7 @@
 """benchmarks/matrix.py --quick and benchmarks/frontier.py --quick run and print the expected tables.
 
-Structure only: no timing is asserted (the machine may be shared). Each script runs in its own process
-(the float64 rows switch JAX's x64 mode on for the whole process).
+Structure only: no timing is asserted (the machine may be shared). Each script runs in its own process,
+as by hand (one host device, not the test session's two forced ones).
 """
 
 from __future__ import annotations
@@ -54,7 +54,7 @@ def test_matrix_quick(tmp_path):
     assert lines.count("reference") == 1 and {"d", "N", "R", "dtype", "scheme"} <= set(lines)
     ref = rows[lines.index("reference")]
     assert ref[1:6] == ["2", "64", "16", "float32", "lazy"]
-    assert rows[-1][4] == "float64"  # float64 last (x64 mode)
+    assert [r[4] for r in rows].count("float64") == 1 and [r[5] for r in rows].count("kicks") == 1
     for r in rows:
         for col in ("candidates/s", "accepted/s", "B/particle", "max N x R"):
             assert float(r[header.index(col)]) > 0

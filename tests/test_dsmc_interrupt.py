@@ -48,3 +48,37 @@ def test_interrupted_kovacs_keeps_its_outputs(monkeypatch, tmp_path):
     assert res.meta["interrupted"] and not res.meta["complete"]
     assert res.tau.size == 5 and np.all(np.isfinite(res.beta_minus_1))
     assert f.exists()  # and the partial run is saved
+
+
+def test_interrupt_in_the_window_gives_no_curve_and_no_saved_state(monkeypatch, tmp_path):
+    from granular_jax.programme import SavedState, Programme, Stage, Drive, Duration
+    from granular_jax.dsmc import io
+
+    p = kovacs_programme("cooling", 0.0, temperature_change=0.1, tau_max=1.0, n_outputs=11, relax_tau=1.0)
+    _interrupt_after(monkeypatch, 1)  # during the window (after the relaxation)
+    f = tmp_path / "cut.npz"
+    res = run_programme(p, alpha=0.3, dim=2, particles=32, realisations=4, calibration=CAL, progress=False, out=f)
+    assert res.meta["interrupted"] and res.tau.size == 0 and res.A2_ini is None
+    assert "final_velocities" not in io.load_run(f)
+    with pytest.raises(ValueError, match="interrupted"):
+        run_programme(Programme(SavedState(str(f)), (Stage(Drive(1.0), Duration(tau=0.1)),)), alpha=0.3, dim=2,
+                      particles=32, realisations=4, calibration=CAL, progress=False)
+
+
+def test_interrupted_cli_prints_the_partial_result_and_exits_130(monkeypatch, capsys):
+    import json
+
+    from granular_jax.cli import main
+
+    _interrupt_after(monkeypatch, 1 + 4)
+    code = main("steady --alpha 0.3 --particles 32 --realisations 4 --tau 10 --json".split())
+    out = json.loads(capsys.readouterr().out)
+    assert code == 130 and out["interrupted"] is True
+
+
+def test_s_outputs_closer_than_one_collision_are_refused():
+    from granular_jax.programme import ProgrammeError
+
+    p = kovacs_programme("cooling", 0.0, temperature_change=0.1, s_max=1.0, n_outputs=21, relax_tau=0.5)
+    with pytest.raises(ProgrammeError, match="closer than one collision"):
+        run_programme(p, alpha=0.3, dim=2, particles=16, realisations=2, calibration=CAL, progress=False)

@@ -11,7 +11,7 @@ Layout (numpy `.npz`, readable with `numpy.load(path, allow_pickle=False)`):
   `stage{k}_T` (R, K) per-realisation temperature, `stage{k}_a2` (R, K) per-realisation a2
   estimator, `stage{k}_s` (R, K) collisions per particle since the stage start.
 - `final_velocities` (R, N, d) physical velocities at the end of the run (float32 or float64):
-  read back by `SavedState(path)` as an initial state.
+  read back by `SavedState(path)` as an initial state (absent when the run was interrupted).
 """
 
 from __future__ import annotations
@@ -41,8 +41,9 @@ def save_run(path, *, programme, runner, records, calibration, result=None):
             desc[f"stage{k}_T"] = "per-realisation temperature (R, K)"
             desc[f"stage{k}_a2"] = "per-realisation a2 estimator (R, K)"
             desc[f"stage{k}_s"] = "collisions per particle since the stage start (R, K)"
-    arrays["final_velocities"] = runner.velocities().astype(runner.np_dtype)
-    desc["final_velocities"] = "physical velocities at the end of the run (R, N, d)"
+    if not runner.interrupted:  # an interrupted run stopped between outputs: its particles are at no common time
+        arrays["final_velocities"] = runner.velocities().astype(runner.np_dtype)
+        desc["final_velocities"] = "physical velocities at the end of the run (R, N, d)"
     header = {
         "format": FORMAT,
         "version": 1,
@@ -75,6 +76,8 @@ def load_run(path) -> dict:
 def load_state(path, runner=None):
     """Final velocities (R, N, d) of a saved run, checked against `runner`'s sizes."""
     run = load_run(path)
+    if "final_velocities" not in run:
+        raise ValueError(f"saved run {path} was interrupted and holds no final state to start from")
     v = run["final_velocities"]
     if runner is not None and v.shape != (runner.R, runner.N, runner.dim):
         raise ValueError(f"saved state {path} has shape {v.shape}; this run needs "

@@ -112,6 +112,9 @@ def execute(programme: Programme, runner: Runner, c: float | None, *, record_all
     else:
         raise ProgrammeError(f"unknown initial state {ini!r}")
 
+    for stage in stages:  # refuse an s grid finer than one collision before any work is done
+        if stage.output_unit == "s":
+            _check_counts(stage, runner.N)
     records = []
     for stage in stages:
         T_s = _drive_T(stage, runner)
@@ -135,10 +138,7 @@ def execute(programme: Programme, runner: Runner, c: float | None, *, record_all
                     runner.run_until(tt, bar=bar)
                     m = runner.sync(tt)
                     if tt in out_set:
-                        rec["t"].append(tt)
-                        for k, key in (("T", "T"), ("a2", "a2"), ("gs2", "gs2")):
-                            rec[k].append(m[key])
-                        rec["s"].append(2.0 * m["n_acc"] / runner.N)
+                        _record(rec, tt, m, runner.N)
             else:
                 if stage.outputs:
                     raise ProgrammeError("outputs are not supported in a stage that ends at a temperature crossing")
@@ -159,7 +159,7 @@ def execute(programme: Programme, runner: Runner, c: float | None, *, record_all
                 # N/(N-1): the kick's centre-of-mass part is removed, so the peculiar T rises by exactly var
                 runner.sync(0.0, extra_var=np.full(runner.R, var * runner.N / (runner.N - 1)))
         except KeyboardInterrupt:
-            runner.interrupted = True
+            runner.interrupted = True  # the state is now between outputs: not saved as a state (io.save_run)
         finally:
             if bar is not None:
                 bar.close()
@@ -177,12 +177,20 @@ def counts_for(s_values, N):
     return [int(round(x * N / 2)) for x in s_values]
 
 
+def _check_counts(stage, N):
+    outs = counts_for(stage.outputs, N)
+    if len(set(outs)) < len(outs):
+        raise ProgrammeError(f"outputs in s are closer than one collision (2/N = {2 / N:g} in s at particles = {N}): "
+                             "use fewer outputs or a longer s range")
+    return outs
+
+
 def _run_counts(stage, runner, rec, bar):
     """A stage on a grid of collisions per particle: every realisation stops right after its accepted
     collision number n_k = s_k N / 2 of the stage (at its own time), is synchronised there and recorded;
     the stage ends at Duration(s) the same way."""
     N = runner.N
-    outs = counts_for(stage.outputs, N)
+    outs = _check_counts(stage, N)
     n_end = counts_for([stage.end.s], N)[0]
     out_set = set(outs)
     rec["by_count"] = True
@@ -195,11 +203,14 @@ def _run_counts(stage, runner, rec, bar):
             m = runner.sync(None)
             runner.clear_stops()
         if n in out_set:
-            for _ in range(outs.count(n)):
-                rec["t"].append(m["t"])
-                for k in ("T", "a2", "gs2"):
-                    rec[k].append(m[k])
-                rec["s"].append(2.0 * m["n_acc"] / N)
+            _record(rec, m["t"], m, N)
+
+
+def _record(rec, t, m, N):
+    """Append one output, all keys at once (an interrupt cannot leave the lists of unequal length)."""
+    row = {"t": t, "T": m["T"], "a2": m["a2"], "gs2": m["gs2"], "s": 2.0 * m["n_acc"] / N}
+    for k, v in row.items():
+        rec[k].append(v)
 
 
 def _get_calibration(calibration, *, alpha, dim, particles, scheme, dtype, progress, **cal_kw):
@@ -257,6 +268,10 @@ def run_programme(programme: Programme, *, alpha, dim, particles, realisations, 
     records = execute(programme, runner, c)
     wall = time.perf_counter() - t_start
     final = records[-1]
+    if len(records) < len(programme.stages) + (isinstance(programme.initial, SteadyState)):
+        # interrupted before the final stage: no curve (a window's records are not the final stage's)
+        final = dict(final, t=np.zeros(0), T=np.zeros((runner.R, 0)), a2=np.zeros((runner.R, 0)),
+                     s=np.zeros((runner.R, 0)), T_s=_final_T_s(programme, final), a2_start=None)
     result = kovacs_result(final, programme, runner, cal, n_boot=n_boot, wall=wall,
                            complete=(len(records) >= len(programme.stages) and not runner.interrupted),
                            records=records)
@@ -265,6 +280,13 @@ def run_programme(programme: Programme, *, alpha, dim, particles, realisations, 
 
         save_run(out, programme=programme, runner=runner, records=records, calibration=cal, result=result)
     return result
+
+
+def _final_T_s(programme, rec):
+    d = programme.stages[-1].drive
+    if isinstance(d, Drive):
+        return d.T_s
+    return d.target if d.target is not None else rec["T_s"]
 
 
 def _t_w(records):
@@ -352,6 +374,10 @@ def kovacs_result(final, programme, runner, cal, *, n_boot=100, wall=None, compl
         # "tau" (the grid is tau or t) or "s": then `tau` is each output's mean over realisations of the
         # tau at which the realisation reached s_k, and `tau_spread` its standard deviation
         "output_grid": "s" if by_count else "time",
+        # event sampling: an s output is the state right after a collision, weighted by the collision rate,
+        # so its steady-state <T> sits O(1/N) below the time-grid calibration's T_s (docs/dsmc.md)
+        "s_grid_offset_note": ("beta - 1 on an s grid carries an O(1/N) positive offset against the time-grid "
+                               "T_s (about +0.1/N in the steady state)") if by_count else None,
         "tau_spread": (np.std(tau_r, axis=0) if by_count and K else None),
         "T_err": Te,
         "candidates": runner.candidates,
