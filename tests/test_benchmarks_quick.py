@@ -82,7 +82,7 @@ def test_frontier_quick(tmp_path):
     h, rows = _table(out, "dtau")
     assert [r[0] for r in rows] == ["0.25", "1"]
     h, rows = _table(out, "solver / tolerance")
-    assert h[2:5] == ["ms per call", "compile s", "rel err β*-1"]
+    assert h[2] == "ms per call" and h[3].startswith("µs per eval") and h[4:6] == ["compile s", "rel err β*-1"]
     assert any("package default" in r[0] for r in rows) and rows[-1][0].startswith("reference")
     j = json.loads((tmp_path / "f.json").read_text())
     assert set(j) >= {"settings", "N", "R", "dtype", "scheme", "dtau", "ode", "conditions"}
