@@ -42,10 +42,10 @@ def _key(**kw):
 
 
 def steady_series(*, alpha, dim, particles, realisations, seed, dtype, scheme, tau, relax_tau, dtau, chunk=20000,
-                  progress=None):
+                  progress=None, kick_every=None):
     """Per-realisation time series of T (in units of T_s(xi=1) of (1.11)) and a2 in the steady state at xi = 1."""
     r = Runner(alpha=alpha, dim=dim, particles=particles, realisations=realisations, seed=seed, dtype=dtype,
-               scheme=scheme, chunk=chunk, progress=progress)
+               scheme=scheme, chunk=chunk, progress=progress, kick_every=kick_every)
     Ts_th = float(theory.steady_temperature(1.0, float(alpha), dim))
     t_of_tau = 2.0 / (float(theory.zeta0(float(alpha), dim)) * np.sqrt(Ts_th))
     r.init_velocities("maxwellian", T=Ts_th)

@@ -71,7 +71,7 @@ def _steady(args):
     _check_chunk(args)
     d = steady(alpha=args.alpha, dim=args.dim, particles=args.particles, realisations=args.realisations,
                seed=args.seed, dtype=args.dtype, scheme=args.scheme, tau=args.tau, relax_tau=args.relax_tau,
-               progress=args.progress, chunk=args.chunk)
+               progress=args.progress, chunk=args.chunk, kick_every=args.kick_every)
     return to_json_value(d)
 
 
@@ -89,6 +89,8 @@ def register(subparsers):
     p.add_argument("--dim", type=int, default=2, help="2 or 3 (default 2)")
     p.add_argument("--tau", type=float, default=20.0, help="measured length in tau (1.18) after relaxation")
     p.add_argument("--relax-tau", type=float, default=5.0, help="relaxation before measuring, in tau")
+    p.add_argument("--kick-every", type=_positive_int("kick-every"), default=None,
+                   help="--scheme kicks: accepted collisions between kicks N_c (default max(1, round(N/1000)))")
     p.add_argument("--json", action="store_true", help="print JSON")
     add_dsmc_options(p)
     p.set_defaults(func=_steady)

@@ -393,7 +393,7 @@ def kovacs_result(final, programme, runner, cal, *, n_boot=100, wall=None, compl
 
 
 def steady(*, alpha, dim, particles, realisations, seed=0, dtype="float32", scheme="lazy", tau=20.0,
-           relax_tau=5.0, dtau=0.25, progress=None, chunk=20000) -> dict:
+           relax_tau=5.0, dtau=0.25, progress=None, chunk=20000, kick_every=None) -> dict:
     """Heated steady state: a2, a2_err, T, T_err with T in units of T_s of (1.11) (measured over `tau`
     after `relax_tau` of relaxation, both in the rescaled time (1.18)); also the bias-corrected a2 and theory."""
     alpha = check_settings(alpha=alpha, dim=dim, particles=particles, realisations=realisations, dtype=dtype,
@@ -408,7 +408,7 @@ def steady(*, alpha, dim, particles, realisations, seed=0, dtype="float32", sche
     t0 = time.perf_counter()
     T, a2, Ts_th, r = steady_series(alpha=alpha, dim=dim, particles=particles, realisations=realisations,
                                     seed=seed, dtype=dtype, scheme=scheme, tau=tau, relax_tau=relax_tau, dtau=dtau,
-                                    progress=progress, chunk=chunk)
+                                    progress=progress, chunk=chunk, kick_every=kick_every)
     Tm, Te = obs.mean_err(T.mean(axis=1))
     am, ae = obs.mean_err(a2.mean(axis=1))
     if r.interrupted:  # Ctrl-C during sampling: the outputs taken so far, flagged
@@ -424,6 +424,7 @@ def steady(*, alpha, dim, particles, realisations, seed=0, dtype="float32", sche
         "c_err": float(Te * Ts_th),
         "alpha": alpha, "dim": dim, "particles": particles, "realisations": realisations, "seed": seed,
         "dtype": dtype, "scheme": scheme, "tau": tau, "relax_tau": relax_tau,
+        "kick_every": r.base_cfg.kick_every if scheme == "kicks" else None,
         "candidates": r.candidates, "majorant_violations": r.majorant_violations(),
         "interrupted": bool(r.interrupted),
         "wall_s": time.perf_counter() - t0,

@@ -21,7 +21,7 @@ from . import engine, rng
 from .collisions import beta1
 from .initial import generator, maxwellian, sonine_or_gamma
 from .state import Config, new_ensemble
-from .thermostat import kick_every
+from .thermostat import kick_every as paper_kick_every
 
 __all__ = ["Runner"]
 
@@ -35,8 +35,9 @@ class Runner:
     """An ensemble of `realisations` systems of `particles` particles, stepped on the host's command."""
 
     def __init__(self, *, alpha, dim, particles, realisations, seed=0, dtype="float32", scheme="lazy",
-                 chunk=20000, progress=None, first_realisation=0, devices=None):
-        """`devices`: None (default) runs on JAX's default device; a list of devices (e.g. `jax.devices()`)
+                 chunk=20000, progress=None, first_realisation=0, devices=None, kick_every=None):
+        """`kick_every`: the "kicks" scheme's interval N_c in accepted collisions (default the paper's
+        max(1, round(N/1000))); ignored by "lazy". `devices`: None (default) runs on JAX's default device; a list of devices (e.g. `jax.devices()`)
         splits the realisation axis over them (`engine.sharded`): `realisations` must be a multiple of
         their number, and every realisation's trajectory is bit-identical to a one-device run."""
         if dtype == "float64" and not jax.config.jax_enable_x64:
@@ -53,7 +54,7 @@ class Runner:
         self.progress = sys.stderr.isatty() if progress is None else bool(progress)
         self.first = int(first_realisation)
         self.base_cfg = Config(particles=self.N, dim=self.dim, scheme=scheme, noise=True, crossing=0,
-                               kick_every=kick_every(self.N), dtype=dtype)
+                               kick_every=_kick_every(kick_every, self.N), dtype=dtype)
         self._setup_devices(devices)
         self.state = None
         self.scale = np.ones(self.R)  # physical v = scale * internal v
@@ -207,6 +208,14 @@ class Runner:
 
     def velocities(self):
         return np.asarray(self.state.v, float) * self.scale[:, None, None]
+
+
+def _kick_every(value, N):
+    if value is None:
+        return paper_kick_every(N)
+    if isinstance(value, bool) or int(value) != value or value < 1:
+        raise ValueError(f"kick-every must be an integer >= 1 (accepted collisions between kicks), got {value}")
+    return int(value)
 
 
 def time_per_candidate(g_max, N, d):
