@@ -40,11 +40,17 @@ def test_steady_and_cool_subcommands_return_json_dicts():
         "cool --alpha 0.5 --dim 4 --particles 16 --realisations 4",
     ],
 )
-def test_bad_input_is_a_one_line_value_error(argv):
+def test_bad_input_is_a_one_line_value_error(argv, capsys):
     a = _parser().parse_args(argv.split())
     with pytest.raises(ValueError) as e:
         a.func(a)
     assert "\n" not in str(e.value)
+    # and through the command line: exit 2, one line on stderr
+    from granular_jax.cli import main
+
+    assert main(argv.split()) == 2
+    err = capsys.readouterr().err.strip()
+    assert err.count("\n") == 0 and "error" in err
 
 
 def test_kovacs_from_args_honours_out(tmp_path, monkeypatch):

@@ -31,7 +31,10 @@ def test_outputs_sit_exactly_on_the_s_grid_and_do_not_depend_on_chunks_or_device
     assert t.shape == s.shape and np.all(np.diff(t, axis=1) > 0) and np.all(t[:, 0] == 0)
     assert np.all(np.std(t[:, 1:], axis=0) > 0)  # realisations reach s_k at different times
     assert ref.meta["output_grid"] == "s"
-    np.testing.assert_allclose(ref.tau, t.mean(axis=0) * ref.tau[-1] / t.mean(axis=0)[-1])
+    # tau of (1.18) in the final drive (T_s = F = 0.1): the mean over realisations of each one's own tau
+    from granular_jax import theory
+
+    np.testing.assert_allclose(ref.tau, t.mean(axis=0) * float(theory.zeta0(0.3, 2)) * math.sqrt(0.1) / 2)
     # pausing every 7 candidates (mid-way between count stops) and two devices change nothing
     small = _run(p, chunk=7)
     np.testing.assert_array_equal(small.T, ref.T)
@@ -39,7 +42,10 @@ def test_outputs_sit_exactly_on_the_s_grid_and_do_not_depend_on_chunks_or_device
     if len(jax.devices()) >= 2:
         shard = _run(p, devices=jax.devices()[:2])
         np.testing.assert_array_equal(shard.T, ref.T)
-    # realisation r's outputs do not depend on how many realisations run
+    # realisation r's outputs do not depend on how many realisations run (2 against 4 x 2 = 8)
+    ref8 = tmp_path / "s8.npz"
+    _run(p, R=8, out=ref8)
+    run = io.load_run(ref8)
     f2 = tmp_path / "s2.npz"
     _run(p, R=2, out=f2)
     np.testing.assert_array_equal(io.load_run(f2)["stage2_T"], run["stage2_T"][:2])

@@ -229,7 +229,10 @@ def test_kovacs_hump_signal_to_noise():
     for r_ in (res, heat):
         late = r_.tau > 1.2
         chi2 = np.mean((r_.beta_minus_1[late] / r_.beta_minus_1_err[late]) ** 2)
-        assert chi2 < 4.0, chi2  # points are correlated: a mean chi^2 of a few is still "within errors"
+        # The late points come from the same realisations and are almost fully correlated (a common offset,
+        # e.g. from c_err/(2c), moves them together), so their mean z^2 is about the z^2 of that offset:
+        # < 4 is "within 2 sigma of 0".
+        assert chi2 < 4.0, chi2
 
 
 def test_extremum_fit_outside_the_grid_or_at_its_bound_gives_none():
