@@ -268,3 +268,19 @@ def test_speed_distribution_of_a_first_sonine_state():
     assert np.mean(z**2) < 3  # consistent with the first-Sonine form it was drawn from
     z0 = (out["measured"][ok] - out["maxwell"][ok]) / out["measured_err"][ok]
     assert np.mean(z0**2) > 10  # and distinguishable from the Maxwellian
+
+
+def test_kicks_raise_T_s_by_the_owed_noise():
+    # Under the paper's kicks a colliding pair carries its noise only up to the last kick, so collisions see
+    # a gas colder than the mean by the owed heating: T_s (c) rises by ~(N_c + 1)(1 - alpha^2)/(d N) relative
+    # to the exact lazy noise (first order in N_c/N; scripts/noise_schemes.py measures N_c = 1..64 at
+    # N = 1024 within 1 sigma). Here N_c = 32 at N = 256: +5.9%. Tolerance: 4 combined standard errors
+    # plus 10% of the first-order prediction (its next order, (N_c/N)^2 ~ 1.6%, and the a2 dependence).
+    kw = dict(alpha=0.3, dim=2, particles=256, realisations=64, seed=4, tau=20.0, progress=False)
+    la = steady(scheme="lazy", **kw)
+    ki = steady(scheme="kicks", kick_every=32, **kw)
+    shift = ki["c"] / la["c"] - 1
+    err = math.hypot(ki["c_err"] / ki["c"], la["c_err"] / la["c"])
+    want = 33 * (1 - 0.3**2) / (2 * 256)
+    assert abs(shift - want) < 4 * err + 0.1 * want, (shift, err, want)
+    assert shift > 10 * err  # resolved: the test could fail if the scheme were the lazy one
