@@ -234,6 +234,8 @@ def main(argv=None):
     ap.add_argument("--outdir", default="docs/results")
     ap.add_argument("--quick", action="store_true", help="tiny size (the tests run this)")
     ap.add_argument("--progress", action="store_true")
+    ap.add_argument("--calibration-realisations", type=int, default=None,
+                    help="realisations of the T_s calibration run (default 256: c_err/(2c) ~ 1.2e-4 at N = 1024)")
     ap.add_argument("--from-runs", nargs="+", default=None, metavar="NPZ",
                     help="rebuild the figures and tables from runs saved earlier (no new simulation)")
     args = ap.parse_args(argv)
@@ -250,7 +252,9 @@ def main(argv=None):
         r = run_alpha(a, particles=args.particles, realisations=args.realisations, F=args.temperature_change,
                       tau_max=args.tau_max, outputs=args.outputs, seed=args.seed, outdir=args.outdir,
                       dtype=args.dtype, progress=args.progress, n_bootstrap=50 if args.quick else 200,
-                      calibration={"calibration_realisations": 32, "calibration_tau": 10.0} if args.quick else None)
+                      calibration={"calibration_realisations": 32, "calibration_tau": 10.0} if args.quick else
+                      ({"calibration_realisations": args.calibration_realisations}
+                       if args.calibration_realisations else None))
         B0 = r["B_eqB"]
         r["window_dependence"] = [] if args.quick else window_dependence(
             r["run_file"], [(0.0, 2.0 / (4 * B0)), (0.0, 3.0 / (4 * B0)), (0.0, 4.0 / (4 * B0)), (0.05, 3.0 / (4 * B0))],
