@@ -284,14 +284,10 @@ def section_scheme(P, cfg):
 
 
 def kicks_offset(N, Nc, alpha=ALPHA, dim=DIM):
-    """First-order offset of c under the engine's kicks, relative to lazy noise: (N_c + 1)(1 - alpha^2)/(d N).
+    """First-order offset of c under the engine's kicks, relative to lazy noise (`thermostat.kicks_T_s_shift`)."""
+    from granular_jax.dsmc.thermostat import kicks_T_s_shift
 
-    A touched pair receives the noise only up to the last kick, on average (N_c + 1)/2 inter-collision
-    intervals 2/(N nu) old (the age of a Gamma(N_c) renewal cycle at a random candidate), so collisions see
-    T lower by eps = zeta (N_c + 1)/(N nu) = (N_c + 1)(1 - alpha^2)/(d N); the dissipation ~ T^(3/2) balances
-    the same injection at a T higher by eps. Outputs carry all the noise owed (no sawtooth in them).
-    """
-    return (Nc + 1) * (1 - alpha**2) / (dim * N)
+    return kicks_T_s_shift(N, Nc, alpha, dim)
 
 
 def section_dtau(P, cfg):

@@ -24,8 +24,8 @@ from pathlib import Path
 import numpy as np
 
 from granular_jax import theory
-from granular_jax.dsmc import io, run_programme
-from granular_jax.fit import fit_B
+from granular_jax.dsmc import run_programme
+from granular_jax.fit import decay_from_saved_run, fit_B
 from granular_jax.programme import Drive, Duration, Programme, RescaleTo, SonineState, Stage
 from granular_jax.result import to_json_value
 
@@ -45,7 +45,7 @@ def measure(alpha, a2_0, *, dim, particles, realisations, seed, tau_max, n_out, 
     res = run_programme(programme(a2_0, tau_max, n_out), alpha=alpha, dim=dim, particles=particles,
                         realisations=realisations, key_seed=seed, out=path, progress=progress, **cal_kw)
     wall = time.perf_counter() - t0
-    tau, a2, header = _decay(path)
+    tau, a2, header = decay_from_saved_run(path)
     fits = {}
     for w in (None,) + (() if quick else WINDOWS):
         try:
@@ -61,12 +61,6 @@ def measure(alpha, a2_0, *, dim, particles, realisations, seed, tau_max, n_out, 
             "realisations": realisations, "seed": seed, "calibration": cal, "fits": fits,
             "B_theory_explicit": float(theory.B_explicit(alpha, dim)), "wall_s": wall,
             "majorant_violations": res.meta["majorant_violations"], "run_file": str(path)}
-
-
-def _decay(path):
-    from granular_jax.fit import decay_from_saved_run
-
-    return decay_from_saved_run(path)
 
 
 def main(argv=None):

@@ -7,7 +7,7 @@ higher by about (N_c + 1)(1 - alpha^2)/(d N) relative (benchmarks/frontier.py's 
 should not move at first order. The synchronisations at outputs apply the owed noise, so outputs have no
 sawtooth phase (docs/dsmc.md).
 
-    python scripts/noise_schemes.py                      # N = 1024, R = 64, tau = 20: N_c = 1, 4, 16, 64
+    python scripts/noise_schemes.py --realisations 256 --tau 40 --json docs/results/noise_schemes.json
     python scripts/noise_schemes.py --quick
 """
 
@@ -19,6 +19,7 @@ import math
 from pathlib import Path
 
 from granular_jax.dsmc import steady
+from granular_jax.dsmc.thermostat import kicks_T_s_shift
 from granular_jax.result import to_json_value
 
 
@@ -47,7 +48,7 @@ def main(argv=None):
         # same seed, but the streams decorrelate within a few tau: errors add in quadrature
         err = math.hypot(k["c_err"] / k["c"], lazy["c_err"] / lazy["c"])
         rows.append(dict(scheme="kicks", N_c=nc, **{q: k[q] for q in ("c", "c_err", "a2", "a2_err", "wall_s")},
-                         dc_rel=dc, dc_rel_err=err, predicted=(nc + 1) * (1 - a.alpha**2) / (a.dim * a.particles)))
+                         dc_rel=dc, dc_rel_err=err, predicted=kicks_T_s_shift(a.particles, nc, a.alpha, a.dim)))
     print(f"alpha = {a.alpha}, d = {a.dim}, N = {a.particles}, R = {a.realisations}, tau = {a.tau}, seed {a.seed}\n")
     print("| scheme | N_c | c | c/c_lazy - 1 | (N_c+1)(1-alpha^2)/(dN) | a2_s | a2_s - a2_lazy | wall s |")
     print("|---|---|---|---|---|---|---|---|")
@@ -58,7 +59,7 @@ def main(argv=None):
               f"{r['dc_rel']:+.2e} ± {r['dc_rel_err']:.1e} | {r['predicted']:.2e} | {r['a2']:.5f} ± {r['a2_err']:.5f} | "
               f"{da:+.5f} ± {dae:.5f} | {r['wall_s']:.0f} |")
     if a.json:
-        Path(a.json).write_text(json.dumps(to_json_value(rows), indent=1))
+        Path(a.json).write_text(json.dumps(to_json_value({"settings": vars(a), "rows": rows}), indent=1))
     return rows
 
 

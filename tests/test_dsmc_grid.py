@@ -70,12 +70,16 @@ def test_free_cooling_rate_per_collision_on_the_s_grid():
     T = rec["T"]
     slope = -np.log(T[:, 3] / T[:, 1]) / 2
     a2 = float(bias_corrected_a2(rec["a2"][:, 1:].mean(), d, N))
-    lam = (1 - alpha**2) / d * (1 + 3 * a2 / 16) / (1 - a2 / 16)
+    # the first-Sonine form with the finite-N factor N/(N - 1) of pairs about the centre of mass (as
+    # test_dsmc_physics._check_cool); allowance 3e-3 (neglected a2^2, a3 terms) + 1/N (other O(1/N) effects)
+    lam = (1 - alpha**2) / d * (1 + 3 * a2 / 16) / (1 - a2 / 16) * N / (N - 1)
     se = slope.std(ddof=1) / math.sqrt(R)
-    assert abs(slope.mean() - lam) < 4 * se + 0.01 * lam, (slope.mean(), se, lam, a2)
-    # and the exact bookkeeping: the drop of T equals the counted loss (1 - alpha^2)/4 sum (g.sigma)^2 2/(d N)
+    assert abs(slope.mean() - lam) < 4 * se + (3e-3 + 1 / N) * lam, (slope.mean(), se, lam, a2)
+    # and the exact bookkeeping: the drop of T equals the counted loss (1 - alpha^2)/4 sum (g.sigma)^2 2/(d N),
+    # to float32 rounding (10 eps of T)
     pred = (1 - alpha**2) / 4 * rec["gs2"][:, 1:] * 2 / (d * N)
-    np.testing.assert_allclose(-np.diff(T, axis=1), pred, rtol=1e-4)
+    eps = float(np.finfo(np.float32).eps)
+    assert np.all(np.abs(-np.diff(T, axis=1) - pred) < 10 * eps * T[:, :-1])
 
 
 def test_s_grid_validation_and_engines():

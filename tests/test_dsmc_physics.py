@@ -166,7 +166,7 @@ def _check_cool(out, tol_a2_rel):
     # collision ~ <|g|^3>/<|g|>. Allowance: 3e-3 for the neglected a2^2 and a3 terms, 1/N for the other
     # O(1/N) effects (measured ~0.4/N at N = 64), plus 4 se of the rate and of the form through a2
     # (d ln(form)/d a2 = 1/4, times the slope of the bias correction).
-    son = out["cooling_rate_sonine"] * N / (N - 1)
+    son = out["cooling_rate_sonine_finite_N"]
     g = 1 / (1 - (d + 12) / (d * N))
     for key in ("cooling_rate", "cooling_rate_collisions"):
         err = math.hypot(out[key + "_err"], son * g * out["a2_err"] / 4)
@@ -273,14 +273,16 @@ def test_speed_distribution_of_a_first_sonine_state():
 def test_kicks_raise_T_s_by_the_owed_noise():
     # Under the paper's kicks a colliding pair carries its noise only up to the last kick, so collisions see
     # a gas colder than the mean by the owed heating: T_s (c) rises by ~(N_c + 1)(1 - alpha^2)/(d N) relative
-    # to the exact lazy noise (first order in N_c/N; scripts/noise_schemes.py measures N_c = 1..64 at
-    # N = 1024 within 1 sigma). Here N_c = 32 at N = 256: +5.9%. Tolerance: 4 combined standard errors
-    # plus 10% of the first-order prediction (its next order, (N_c/N)^2 ~ 1.6%, and the a2 dependence).
-    kw = dict(alpha=0.3, dim=2, particles=256, realisations=64, seed=4, tau=20.0, progress=False)
+    # to the exact lazy noise (first order in N_c/N). Here N = 1024, N_c = 64 (N_c/N = 1/16): +2.9%.
+    # Tolerance: 4 combined standard errors (~1.1e-3) plus 5% of the prediction for its higher orders
+    # (at N_c/N = 1/8, N = 256, the measured shift is 9% below first order: 0.0533 +- 0.0024 against 0.0587).
+    from granular_jax.dsmc.thermostat import kicks_T_s_shift
+
+    kw = dict(alpha=0.3, dim=2, particles=1024, realisations=64, seed=4, tau=20.0, progress=False)
     la = steady(scheme="lazy", **kw)
-    ki = steady(scheme="kicks", kick_every=32, **kw)
+    ki = steady(scheme="kicks", kick_every=64, **kw)
     shift = ki["c"] / la["c"] - 1
     err = math.hypot(ki["c_err"] / ki["c"], la["c_err"] / la["c"])
-    want = 33 * (1 - 0.3**2) / (2 * 256)
-    assert abs(shift - want) < 4 * err + 0.1 * want, (shift, err, want)
+    want = kicks_T_s_shift(1024, 64, 0.3, 2)
+    assert abs(shift - want) < 4 * err + 0.05 * want, (shift, err, want)
     assert shift > 10 * err  # resolved: the test could fail if the scheme were the lazy one

@@ -56,7 +56,7 @@ def steady_series(*, alpha, dim, particles, realisations, seed, dtype, scheme, t
     r.start_stage()
     n = max(1, int(round(tau / dtau)))
     Ts, a2s = [], []
-    bar = _bar(r.progress, n, "steady state")
+    bar = progress_bar(r.progress, "steady state", total=n, unit=" output")
     try:
         for k in range(1, n + 1):
             t = k * dtau * t_of_tau
@@ -77,16 +77,17 @@ def steady_series(*, alpha, dim, particles, realisations, seed, dtype, scheme, t
     return np.asarray(Ts).T, np.asarray(a2s).T, Ts_th, r
 
 
-def _bar(progress, total, desc):
+def progress_bar(progress, desc, total=None, unit=" iter"):
+    """A tqdm bar when `progress` (None otherwise): loop iterations, or outputs with `total`."""
     if not progress:
         return None
     from tqdm import tqdm
 
-    return tqdm(total=total, desc=desc, unit=" output", leave=False, mininterval=0.5)
+    return tqdm(total=total, desc=desc, unit=unit, leave=False, mininterval=0.5)
 
 
 def calibrate(*, alpha, dim, particles, scheme="lazy", dtype="float32", realisations=None, tau=None,
-              relax_tau=None, dtau=None, cache=True, progress=None):
+              relax_tau=None, dtau=None, cache=True, progress=None, kick_every=None):
     """Measure c (T_s = c xi^(4/3)) and a2_s for these settings; cached per settings.
 
     Returns {"c", "c_err", "a2_steady", "a2_steady_err", "settings"}.
@@ -100,6 +101,8 @@ def calibrate(*, alpha, dim, particles, scheme="lazy", dtype="float32", realisat
             p[k] = v
     settings = dict(alpha=alpha, dim=int(dim), particles=int(particles), scheme=scheme, dtype=dtype,
                     seed=CALIBRATION_SEED, version=3, **p)  # 3: integer clock, kicks flushed at syncs
+    if scheme == "kicks" and kick_every is not None:  # a non-default N_c moves c by ~(N_c+1)(1-alpha^2)/(dN)
+        settings["kick_every"] = int(kick_every)
     key = _key(**settings)
     if cache and key in _MEMORY:
         return dict(_MEMORY[key])
@@ -114,7 +117,8 @@ def calibrate(*, alpha, dim, particles, scheme="lazy", dtype="float32", realisat
             pass
     T, a2, Ts_th, run = steady_series(alpha=alpha, dim=dim, particles=particles, realisations=p["realisations"],
                                     seed=CALIBRATION_SEED, dtype=dtype, scheme=scheme, tau=p["tau"],
-                                    relax_tau=p["relax_tau"], dtau=p["dtau"], progress=progress)
+                                    relax_tau=p["relax_tau"], dtau=p["dtau"], progress=progress,
+                                    kick_every=kick_every if scheme == "kicks" else None)
     if run.interrupted:  # a shorter calibration than its settings say must never be cached or used
         raise KeyboardInterrupt
     Tr = T.mean(axis=1) * Ts_th  # physical T_s(xi = 1) per realisation = c

@@ -45,7 +45,7 @@ from ..programme import (
 )
 from ..result import KovacsResult
 from . import observables as obs
-from .calibration import calibrate
+from .calibration import calibrate, progress_bar
 from .extremum import bootstrap_extremum, fit_extremum_status
 from .runner import Runner
 from .validate import check_settings
@@ -54,11 +54,7 @@ __all__ = ["run_programme", "execute", "steady", "cool"]
 
 
 def _bar(progress, desc):
-    if not progress:
-        return None
-    from tqdm import tqdm
-
-    return tqdm(desc=desc, unit=" iter", leave=False, mininterval=0.5)
+    return progress_bar(progress, desc)
 
 
 def _drive_T(stage, runner):
@@ -190,13 +186,13 @@ def _run_counts(stage, runner, rec, bar):
     collision number n_k = s_k N / 2 of the stage (at its own time), is synchronised there and recorded;
     the stage ends at Duration(s) the same way."""
     N = runner.N
-    outs = _check_counts(stage, N)
+    outs = counts_for(stage.outputs, N)  # distinct: `execute` checked them before any work
     n_end = counts_for([stage.end.s], N)[0]
     out_set = set(outs)
     rec["by_count"] = True
     rec["s_grid"] = np.asarray(stage.outputs, float)
     for n in sorted(set(outs + [n_end])):
-        if np.all(runner.accepted() >= n):  # already there (s = 0, or two outputs rounding to one count)
+        if np.all(runner.accepted() >= n):  # already there: an output at s = 0
             m = runner.sync(runner.t0)
         else:
             runner.run_until(np.inf, n_stop=n, bar=bar)
@@ -461,11 +457,7 @@ def cool(*, alpha, dim, particles, realisations, seed=0, dtype="float32", s_rela
     ks = np.arange(1, n_rel + n_meas + 1)
     times = (2 / z0) * (np.exp(ks * dlnT / 2) - 1)
     Ts, a2s, ss, gs = [], [], [], []
-    bar = None
-    if r.progress:
-        from tqdm import tqdm
-
-        bar = tqdm(total=times.size, desc="free cooling", unit=" output", leave=False, mininterval=0.5)
+    bar = progress_bar(r.progress, "free cooling", total=times.size, unit=" output")
     try:
         for t in times:
             r.run_until(t)
@@ -499,6 +491,7 @@ def cool(*, alpha, dim, particles, realisations, seed=0, dtype="float32", s_rela
     rc, rc_err = obs.mean_err(per_real)
     am, ae = obs.mean_err(a2.mean(axis=1))
     a2c = float(obs.bias_corrected_a2(am, dim, particles))
+    rate_son = float(lam * (1 + 3 * a2c / 16) / (1 - a2c / 16))
     return {
         "a2": float(am),
         "a2_err": float(ae),
@@ -506,9 +499,9 @@ def cool(*, alpha, dim, particles, realisations, seed=0, dtype="float32", s_rela
         "cooling_rate_err": float(rate_err),
         "cooling_rate_collisions": float(rc),
         "cooling_rate_collisions_err": float(rc_err),
-        "cooling_rate_sonine": float(lam * (1 + 3 * a2c / 16) / (1 - a2c / 16)),
+        "cooling_rate_sonine": rate_son,
         # the same with the finite-N factor: pairs about the centre of mass have <g^2> = 2 d T N/(N - 1)
-        "cooling_rate_sonine_finite_N": float(lam * (1 + 3 * a2c / 16) / (1 - a2c / 16) * particles / (particles - 1)),
+        "cooling_rate_sonine_finite_N": rate_son * particles / (particles - 1),
         "a2_bias_corrected": a2c,
         "a2_hcs_theory": float(theory.a2_hcs(alpha, dim)),
         "energy_balance": float(np.max(np.abs(

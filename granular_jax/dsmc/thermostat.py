@@ -34,7 +34,7 @@ import jax.numpy as jnp
 
 from . import rng
 
-__all__ = ["level_at", "level_owed", "kick_every", "flush"]
+__all__ = ["level_at", "level_owed", "kick_every", "kicks_T_s_shift", "flush"]
 
 # Lanes 0..15 of a counter belong to the collision step; a flush uses 16 + (particle, component).
 FLUSH_LANE0 = 16
@@ -43,6 +43,18 @@ FLUSH_LANE0 = 16
 def kick_every(particles: int) -> int:
     """N_c = max(1, round(N / 1000)) of the paper."""
     return max(1, int(round(particles / 1000)))
+
+
+def kicks_T_s_shift(particles: int, n_c: int, alpha: float, dim: int) -> float:
+    """First-order relative rise of T_s (of c) under "kicks" against the exact lazy noise:
+    (N_c + 1)(1 - alpha^2)/(d N).
+
+    A touched pair has received the noise only up to the last kick, on average (N_c + 1)/2
+    inter-collision intervals 2/(N nu) old, so collisions see T lower by that much heating,
+    (N_c + 1)(1 - alpha^2)/(d N) relative; the dissipation (~ T^(3/2)) balances the same injection at
+    a T higher by as much. Outputs carry all the noise owed (no sawtooth in them).
+    """
+    return (n_c + 1) * (1 - alpha**2) / (dim * particles)
 
 
 def level_at(state, xi2, t, scheme: str):
