@@ -260,8 +260,10 @@ def main(argv=None):
             r["run_file"], [(0.0, 2.0 / (4 * B0)), (0.0, 3.0 / (4 * B0)), (0.0, 4.0 / (4 * B0)), (0.05, 3.0 / (4 * B0))],
         )
         results.append(r)
-        print(f"alpha = {a}: B = {r['B_fit']} ± {r['B_fit_err']} (paper DSMC {r['B_paper_dsmc']}), "
-              f"hump {r['extremum']['beta_minus_1']:.3e} ± {r['extremum']['beta_minus_1_err']:.1e} at tau = {r['extremum']['tau']:.3f}, "
+        ex = r["extremum"]
+        hump = (f"hump {ex['beta_minus_1']:.3e} ± {ex['beta_minus_1_err']:.1e} at tau = {ex['tau']:.3f}"
+                if ex.get("beta_minus_1") is not None else f"hump not resolved ({ex.get('fit_status')})")
+        print(f"alpha = {a}: B = {r['B_fit']} ± {r['B_fit_err']} (paper DSMC {r['B_paper_dsmc']}), {hump}, "
               f"{r['wall_s']:.0f} s", file=sys.stderr)
     humps = [r for r in results if r["alpha"] < 0.7071]
     if humps:
