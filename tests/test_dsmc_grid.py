@@ -108,3 +108,28 @@ def test_cli_s_max(capsys, monkeypatch):
     assert len(out["tau"]) == 3 and out["tau"][0] == 0 and out["tau"][2] > out["tau"][1] > 0
     assert main(["kovacs", "--alpha", "0.3", "--engine", "sonine", "--s-max", "1", "--json"]) == 2
     assert "dsmc" in capsys.readouterr().err
+
+
+def test_s_grid_samples_at_collisions_so_its_steady_T_is_lower_by_order_1_over_N():
+    # docs/dsmc.md: an s output is the state right after a collision (which has just removed about
+    # 2 (1 - alpha^2)/(d N) of T), at a rate-weighted moment; a time grid samples at random moments.
+    # Measured at N = 16, 2048 realisations: -1.63% +- 0.16% (x N = -0.26). Asserted: the offset is
+    # resolved (beyond 4 standard errors) and of order 1/N (|offset| N between 0.05 and 1).
+    from granular_jax.dsmc.run import execute
+    from granular_jax.dsmc.runner import Runner
+    from granular_jax.programme import SteadyState
+
+    N, R, a, K = 16, 2048, 0.3, 80
+
+    def mean_T(stage):
+        r = Runner(alpha=a, dim=2, particles=N, realisations=R, seed=5, progress=False)
+        rec = execute(Programme(SteadyState(1.0, 3.0), (stage,)), r, CAL["c"])[-1]
+        return rec["T"][:, 1:].mean(axis=1), rec
+
+    Tt, rt = mean_T(Stage(Drive(1.0), Duration(tau=20.0), outputs=tuple(np.linspace(0, 20, K))))
+    s_end = float(np.mean(rt["s"][:, -1]))
+    Ts, _ = mean_T(Stage(Drive(1.0), Duration(s=s_end), outputs=tuple(np.linspace(0, s_end, K)), output_unit="s"))
+    off = Ts.mean() / Tt.mean() - 1
+    err = math.hypot(Ts.std(ddof=1) / Ts.mean(), Tt.std(ddof=1) / Tt.mean()) / math.sqrt(R)
+    assert off < -4 * err, (off, err)
+    assert 0.05 < abs(off) * N < 1.0, (off, err)
