@@ -113,8 +113,9 @@ def test_cli_s_max(capsys, monkeypatch):
 def test_s_grid_samples_at_collisions_so_its_steady_T_is_lower_by_order_1_over_N():
     # docs/dsmc.md: an s output is the state right after a collision (which has just removed about
     # 2 (1 - alpha^2)/(d N) of T), at a rate-weighted moment; a time grid samples at random moments.
-    # Measured at N = 16, 2048 realisations: -1.63% +- 0.16% (x N = -0.26). Asserted: the offset is
-    # resolved (beyond 4 standard errors) and of order 1/N (|offset| N between 0.05 and 1).
+    # Measured with this test's settings (N = 16, 2048 realisations, seed 5, drive from c = 0.9):
+    # -1.26% +- 0.17% (x N = -0.20); with the calibrated c instead, -1.63% +- 0.16%. Asserted: the offset
+    # is resolved (beyond 4 standard errors) and of order 1/N (|offset| N between 0.05 and 1).
     from granular_jax.dsmc.run import execute
     from granular_jax.dsmc.runner import Runner
     from granular_jax.programme import SteadyState
