@@ -11,8 +11,10 @@ estimator (1.5), time-averaged, error across realisations) with its error, so th
 equal accuracy. The engine: `granular_jax.dsmc.bench.bench` (default settings: float32, lazy noise,
 outputs every 0.25 tau; its rate covers the measured part only). The peer: `numba_peer.run_peer`
 (float64, exact lazy noise, realisations in parallel over the cores; its rate covers the whole run,
-relaxation included, after numba's compilation). Acceptance differs (the engine's candidates are
-accepted with |g|/g_max, the peer's with |g.sigma|/w_max): compare accepted collisions.
+relaxation included, after numba's compilation). The peer runs the engine's own collision scheme by
+default (`--peer-scheme weighted`: pair accepted with |g|/g_max, then sigma_hat from its density
+~ |g.sigma_hat|, the textbook Bird scheme); `uniform` (sigma_hat uniform, accept |g.sigma|/w_max, 1.57x
+the candidates per collision) is the same physics, cheaper per candidate: compare accepted collisions.
 Run on a quiet machine: both use every core; the CPU seconds stay meaningful when it is not.
 """
 
@@ -38,6 +40,8 @@ def main(argv=None):
     p.add_argument("--dtype", default="float32", help="engine dtype (the peer is float64)")
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--quick", action="store_true", help="N=256, 32 realisations, 4 + 2 collisions per particle")
+    p.add_argument("--peer-scheme", choices=["weighted", "uniform"], default="weighted",
+                   help="the peer's collision scheme (default weighted: the engine's)")
     p.add_argument("--json", action="store_true")
     a = p.parse_args(argv)
     if a.quick:
@@ -54,11 +58,13 @@ def main(argv=None):
     j["total_wall_s"] = time.perf_counter() - t0
     t0 = time.perf_counter()
     n = run_peer(alpha=a.alpha, dim=a.dim, particles=a.particles, realisations=a.realisations, xi=1.0,
-                 n_collisions_per_particle=a.collisions, seed=a.seed, relax_collisions_per_particle=a.relax)
+                 n_collisions_per_particle=a.collisions, seed=a.seed, relax_collisions_per_particle=a.relax,
+                 scheme=a.peer_scheme)
     n["total_wall_s"] = time.perf_counter() - t0
     out = {
         "settings": {"alpha": a.alpha, "dim": a.dim, "particles": a.particles, "realisations": a.realisations,
                      "collisions": a.collisions, "relax": a.relax, "engine_dtype": a.dtype, "seed": a.seed,
+                     "peer_scheme": a.peer_scheme,
                      "cpus": os.cpu_count(), "load_before": load0, "load_after": os.getloadavg()[0]},
         "jax": {k: j[k] for k in ("collisions_per_s", "candidates_per_s", "seconds", "cpu_seconds", "compile_seconds",
                                   "collisions_per_cpu_s", "acceptance", "a2", "a2_err", "collisions",
@@ -75,7 +81,7 @@ def main(argv=None):
     s = out["settings"]
     print(f"heated steady state, d={a.dim}, alpha={a.alpha}, N={a.particles}, {a.realisations} realisations, "
           f"{a.relax:g} + {a.collisions:g} collisions/particle; {s['cpus']} CPUs, load "
-          f"{s['load_before']:.2f} -> {s['load_after']:.2f}")
+          f"{s['load_before']:.2f} -> {s['load_after']:.2f}; peer scheme {a.peer_scheme}")
     rows = [("", "JAX engine", "numba peer"),
             ("accepted collisions/s", f"{j['collisions_per_s']:.3e}", f"{n['collisions_per_s']:.3e}"),
             ("candidates/s", f"{j['candidates_per_s']:.3e}", f"{n['candidates_per_s']:.3e}"),

@@ -136,9 +136,13 @@ def main(argv=None):
         setup["s"] += time.perf_counter() - s
 
     r.init_velocities = timed_init
+    from granular_jax.dsmc.engine import TRACE_COUNT
+
+    traces0 = sum(TRACE_COUNT.values())
     t0 = time.perf_counter()
     records = execute(prog, r, cal["c"])
     run_s = time.perf_counter() - t0 - (setup["s"] - t_r)
+    traces_during_run = sum(TRACE_COUNT.values()) - traces0  # > 0: run_s includes a compilation
     res = kovacs_result(records[-1], prog, r, cal, n_boot=100)
     ex = res.extremum
     sn = abs(ex["beta_minus_1"]) / ex["beta_minus_1_err"] if ex.get("beta_minus_1_err") else None
@@ -147,6 +151,7 @@ def main(argv=None):
         "alpha": a.alpha, "particles": a.particles, "realisations": a.realisations, "F": a.temperature_change,
         "tau_max": a.tau_max, "outputs": a.outputs, "relax_tau": a.relax_tau, "dtype": a.dtype, "seed": a.seed,
         "setup_s": setup["s"], "compile_s": compile_s, "calibration_s": calibration_s, "run_s": run_s,
+        "traces_during_run": traces_during_run,
         "candidate_slots": r.candidates,
         "extremum": ex, "signal_to_noise": sn,
         "calibration": {k: cal[k] for k in ("c", "c_err", "a2_steady", "a2_steady_err")},

@@ -12,6 +12,16 @@ realisations and are correlated, so:
 - with a curve alone (tau, a2, a2_err) only the Jacobian error under the
   independent-points assumption is available, and it says so.
 
+a2_s is fitted with B by default. It can instead be fixed to a value measured
+elsewhere (`a2_steady=`), typically the steady state of the same N, alpha and
+noise scheme that the run's calibration measured: the decay then only carries
+B, and where a2(t_w) - a2_s is small (alpha = 0.8) that shrinks B's error by
+about 1.6x. The error of the fixed value is propagated (bootstrap: a fresh draw
+of a2_s per resample; Jacobian: the sensitivity dB/da2_s).
+
+Several saved runs of the same settings (different seeds) can be pooled into
+one ensemble (`decay_from_saved_runs`): the fit then sees all realisations.
+
 The exponential (2.8b), a2 - a2_s = (a2_ini - a2_s) e^{-4 B tau}, is fitted as
 a cross-check.
 """
@@ -30,7 +40,7 @@ import optimistix as optx
 from . import theory
 from .sonine import SonineModel, Tolerances, solve_rescaled
 
-__all__ = ["BFit", "fit_B", "fit_B_saved_run", "decay_from_saved_run", "default_window", "model_a2", "fit_exponential", "loss"]
+__all__ = ["BFit", "fit_B", "fit_B_saved_run", "decay_from_saved_run", "decay_from_saved_runs", "default_window", "model_a2", "fit_exponential", "loss"]
 
 
 def default_window(B_guess: float) -> tuple[float, float]:
@@ -55,9 +65,17 @@ def model_a2(params, tau, a2_ini, *, fit_a2_ini=False, tol=FIT_TOL, forward_mode
     return a2s + ys[:, 1]
 
 
+def _full(params, a2s_fixed):
+    # (B, a2_s[, a2_ini]) of the model from the free parameters: a fixed a2_s is slotted in second.
+    if a2s_fixed is None:
+        return params
+    return jnp.concatenate([params[:1], jnp.reshape(a2s_fixed, (1,)).astype(params.dtype), params[1:]])
+
+
 def _residuals(params, args):
-    tau, a2, err, a2_ini, fit_a2_ini = args
-    return (model_a2(params, tau, a2_ini, fit_a2_ini=fit_a2_ini, forward_mode=True, throw=False) - a2) / err
+    tau, a2, err, a2_ini, fit_a2_ini, a2s_fixed = args
+    full = _full(params, a2s_fixed)
+    return (model_a2(full, tau, a2_ini, fit_a2_ini=fit_a2_ini, forward_mode=True, throw=False) - a2) / err
 
 
 def loss(params, tau, a2, a2_err, a2_ini, fit_a2_ini=False):
@@ -66,11 +84,11 @@ def loss(params, tau, a2, a2_err, a2_ini, fit_a2_ini=False):
     return 0.5 * jnp.sum(r**2)
 
 
-def _solve_one(params0, tau, a2, err, a2_ini, fit_a2_ini: bool):
+def _solve_one(params0, tau, a2, err, a2_ini, fit_a2_ini: bool, a2s_fixed=None):
     # B to 1e-6 relative is far below any statistical error; tighter stalls on the ODE's own rounding.
     solver = optx.LevenbergMarquardt(rtol=1e-6, atol=1e-9)
     sol = optx.least_squares(
-        _residuals, solver, params0, args=(tau, a2, err, a2_ini, fit_a2_ini), max_steps=256, throw=False,
+        _residuals, solver, params0, args=(tau, a2, err, a2_ini, fit_a2_ini, a2s_fixed), max_steps=256, throw=False,
         # Jacobians by JVP (diffrax.ForwardMode): 2-3 parameters, tens of points.
     )
     return sol.value, sol.result == optx.RESULTS.successful
@@ -80,9 +98,11 @@ _solve = eqx.filter_jit(_solve_one)
 
 
 @eqx.filter_jit
-def _solve_batch(params0, tau, a2, err, a2_ini, fit_a2_ini: bool):
-    # One compiled solve for all bootstrap resamples.
-    return jax.vmap(lambda p, c, e, a: _solve_one(p, tau, c, e, a, fit_a2_ini))(params0, a2, err, a2_ini)
+def _solve_batch(params0, tau, a2, err, a2_ini, fit_a2_ini: bool, a2s_fixed=None):
+    # One compiled solve for all bootstrap resamples (a fixed a2_s: one draw per resample).
+    if a2s_fixed is None:
+        return jax.vmap(lambda p, c, e, a: _solve_one(p, tau, c, e, a, fit_a2_ini))(params0, a2, err, a2_ini)
+    return jax.vmap(lambda p, c, e, a, s: _solve_one(p, tau, c, e, a, fit_a2_ini, s))(params0, a2, err, a2_ini, a2s_fixed)
 
 
 @dataclass
@@ -95,6 +115,7 @@ class BFit:
     a2_steady_fit_err: float
     chi2_dof: float
     window: tuple[float, float]
+    a2_steady_fixed: bool = False
     A2_ini_fit: float | None = None
     B_err_jacobian: float | None = None
     error_method: str = "jacobian (independent points)"
@@ -114,6 +135,7 @@ class BFit:
                 "a2_steady_fit_err": self.a2_steady_fit_err,
                 "chi2_dof": self.chi2_dof,
                 "window": list(self.window),
+                "a2_steady_fixed": self.a2_steady_fixed,
                 "A2_ini_fit": self.A2_ini_fit,
                 "B_err_jacobian": self.B_err_jacobian,
                 "error_method": self.error_method,
@@ -142,17 +164,35 @@ def fit_exponential(tau, a2, a2_err, a2_s, a2_ini):
     return float(-slope[0] / 4), float(math.sqrt(cov[0, 0]) / 4)
 
 
-def _jacobian_errors(params, tau, a2, err, a2_ini, fit_a2_ini, curve_cov=None):
-    J = jax.jacfwd(lambda p: _residuals(p, (tau, a2, err, a2_ini, fit_a2_ini)))(params)
+def _jacobian_errors(params, tau, a2, err, a2_ini, fit_a2_ini, curve_cov=None, a2s_fixed=None, a2s_fixed_err=0.0):
+    J = jax.jacfwd(lambda p: _residuals(p, (tau, a2, err, a2_ini, fit_a2_ini, a2s_fixed)))(params)
     J = np.asarray(J)
     H_inv = np.linalg.pinv(J.T @ J)
     if curve_cov is None:
-        return np.sqrt(np.diag(H_inv))
-    # Sandwich: residual covariance is D^-1 C D^-1 with D = diag(err).
-    e = np.asarray(err)
-    Cr = curve_cov / np.outer(e, e)  # points outside the window have err = inf: weight 0
-    cov = H_inv @ J.T @ Cr @ J @ H_inv
+        cov = H_inv
+    else:
+        # Sandwich: residual covariance is D^-1 C D^-1 with D = diag(err).
+        e = np.asarray(err)
+        Cr = curve_cov / np.outer(e, e)  # points outside the window have err = inf: weight 0
+        cov = H_inv @ J.T @ Cr @ J @ H_inv
+    if a2s_fixed is not None and a2s_fixed_err > 0:
+        # The fixed a2_s's own error (an independent measurement): d(params)/d(a2_s) = -H^-1 J^T dr/d(a2_s).
+        g = np.asarray(jax.jacfwd(lambda s: _residuals(params, (tau, a2, err, a2_ini, fit_a2_ini, s)))(jnp.asarray(a2s_fixed)))
+        sens = -H_inv @ J.T @ g
+        cov = cov + np.outer(sens, sens) * a2s_fixed_err**2
     return np.sqrt(np.diag(cov))
+
+
+def _resample_moments(R, idx):
+    """Mean and standard error of each bootstrap resample R[idx[b]] without building the
+    (resamples, realisations, K) array: by the multiplicities of each realisation (a matrix product)."""
+    M = R.shape[0]
+    counts = np.stack([np.bincount(i, minlength=M) for i in idx]).astype(float)  # (n_bootstrap, M)
+    Rc = R - R.mean(0)  # centred: the second moment below then loses no digits
+    m1 = counts @ Rc / M
+    m2 = counts @ (Rc * Rc) / M
+    var = (m2 - m1**2) * M / (M - 1)
+    return m1 + R.mean(0), np.sqrt(np.maximum(var, 0.0)) / math.sqrt(M)
 
 
 def fit_B(
@@ -167,8 +207,10 @@ def fit_B(
     fit_a2_ini: bool = False,
     n_bootstrap: int = 200,
     seed: int = 0,
+    a2_steady: float | None = None,
+    a2_steady_err: float = 0.0,
 ) -> BFit:
-    """Fit B and a2_s to an a2(tau) decay after t_w.
+    """Fit B and a2_s (or B alone, with a2_s fixed) to an a2(tau) decay after t_w.
 
     **Arguments:**
 
@@ -180,6 +222,8 @@ def fit_B(
     - `window`: (tau_lo, tau_hi) of the points fitted; default `default_window`.
     - `fit_a2_ini`: also fit a2(t_w) (default: the measured a2 at tau = 0).
     - `n_bootstrap`, `seed`: resamples of the realisations for the error bar.
+    - `a2_steady`, `a2_steady_err`: fix a2_s to this measured value (default: fit it) and
+      propagate its standard error; the result's `a2_steady_fit` is then this value.
     """
     tau = np.asarray(tau, float)
     if tau.ndim != 1 or len(tau) < 4 or np.any(np.diff(tau) <= 0):
@@ -196,6 +240,12 @@ def fit_B(
     if a2 is None or a2_err is None:
         raise ValueError("give a2 and a2_err, or per_realisation")
     a2, a2_err = np.asarray(a2, float), np.asarray(a2_err, float)
+    fixed = a2_steady is not None
+    if not fixed and a2_steady_err:
+        raise ValueError("a2_steady_err is only used with a fixed a2_steady (a fitted a2_s gets its error from the fit)")
+    if fixed and not (math.isfinite(float(a2_steady)) and math.isfinite(float(a2_steady_err)) and a2_steady_err >= 0):
+        raise ValueError(f"a2_steady must be finite and a2_steady_err finite and >= 0, got {a2_steady}, {a2_steady_err}")
+    a2s_fixed = jnp.asarray(float(a2_steady)) if fixed else None
     if a2.shape != tau.shape or a2_err.shape != tau.shape or np.any(~(a2_err > 0)):
         raise ValueError("a2 and a2_err must match tau in shape, with a2_err > 0")
 
@@ -218,15 +268,16 @@ def fit_B(
         e = np.where(w, err[:n_hi], np.inf)
         return jnp.asarray(curve[:n_hi]), jnp.asarray(e)
 
-    p0 = [B0, a2s0] + ([a2_ini] if fit_a2_ini else [])
+    p0 = [B0] + ([] if fixed else [a2s0]) + ([a2_ini] if fit_a2_ini else [])
     p0 = jnp.asarray(p0)
+    i_a0 = len(p0) - 1  # index of a2_ini among the free parameters, when fitted
 
     c, e = make_args(a2, a2_err)
-    params, ok = _solve(p0, tau_j, c, e, a2_ini, fit_a2_ini)
+    params, ok = _solve(p0, tau_j, c, e, a2_ini, fit_a2_ini, a2s_fixed)
     if not bool(ok):
         raise ValueError("the fit of B did not converge; try a wider window or more data")
     params = np.asarray(params)
-    res = np.asarray(_residuals(jnp.asarray(params), (tau_j, c, e, a2_ini, fit_a2_ini)))
+    res = np.asarray(_residuals(jnp.asarray(params), (tau_j, c, e, a2_ini, fit_a2_ini, a2s_fixed)))
     n_pts = int(w.sum())
     chi2_dof = float(np.sum(res[w] ** 2) / max(n_pts - len(p0), 1))
 
@@ -235,38 +286,44 @@ def fit_B(
         Rw = R[:, :n_hi]
         curve_cov = np.cov(Rw, rowvar=False) / R.shape[0]
         curve_cov = np.where(np.outer(w, w), curve_cov, 0.0)
-    jac_err = _jacobian_errors(jnp.asarray(params), tau_j, c, e, a2_ini, fit_a2_ini, curve_cov)
+    jac_err = _jacobian_errors(jnp.asarray(params), tau_j, c, e, a2_ini, fit_a2_ini, curve_cov,
+                               a2s_fixed, float(a2_steady_err) if fixed else 0.0)
+    a2s_val = float(a2_steady) if fixed else float(params[1])
 
-    B_err, a2s_err, method = float(jac_err[0]), float(jac_err[1]), "jacobian (independent points)"
+    B_err, method = float(jac_err[0]), "jacobian (independent points)"
+    a2s_err = float(a2_steady_err) if fixed else float(jac_err[1])
     if R is not None:
         method = "jacobian (full covariance)"
     if R is not None and n_bootstrap > 0:
         rng = np.random.default_rng(seed)
         M = R.shape[0]
         idx = rng.integers(0, M, (n_bootstrap, M))
-        Rb = R[idx]  # (n_bootstrap, M, n_tau)
-        mb = Rb.mean(1)
-        eb = Rb.std(1, ddof=1) / math.sqrt(M)
+        mb, eb = _resample_moments(R, idx)
         cb = jnp.asarray(mb[:, :n_hi])
         ebj = jnp.asarray(np.where(w, eb[:, :n_hi], np.inf))
         pb = jnp.tile(p0, (n_bootstrap, 1))
         if fit_a2_ini:
-            pb = pb.at[:, 2].set(jnp.asarray(mb[:, 0]))
-        vb, okb = _solve_batch(pb, tau_j, cb, ebj, jnp.asarray(mb[:, 0]), fit_a2_ini)
+            pb = pb.at[:, i_a0].set(jnp.asarray(mb[:, 0]))
+        # the fixed a2_s was measured independently of these realisations: a fresh draw per resample
+        sb = jnp.asarray(float(a2_steady) + float(a2_steady_err) * rng.standard_normal(n_bootstrap)) if fixed else None
+        vb, okb = _solve_batch(pb, tau_j, cb, ebj, jnp.asarray(mb[:, 0]), fit_a2_ini, sb)
         boots = np.asarray(vb)[np.asarray(okb)]
         if len(boots) >= 10:
-            B_err, a2s_err = float(boots[:, 0].std(ddof=1)), float(boots[:, 1].std(ddof=1))
+            B_err = float(boots[:, 0].std(ddof=1))
+            if not fixed:
+                a2s_err = float(boots[:, 1].std(ddof=1))
             method = f"bootstrap over realisations ({len(boots)} resamples)"
 
-    Bx, Bx_err = fit_exponential(tau[sel], a2[sel], a2_err[sel], float(params[1]), a2_ini)
+    Bx, Bx_err = fit_exponential(tau[sel], a2[sel], a2_err[sel], a2s_val, a2_ini)
     return BFit(
         B=float(params[0]),
         B_err=B_err,
-        a2_steady_fit=float(params[1]),
+        a2_steady_fit=a2s_val,
         a2_steady_fit_err=a2s_err,
         chi2_dof=chi2_dof,
         window=(lo, hi),
-        A2_ini_fit=(float(params[2]) / float(params[1])) if fit_a2_ini else None,
+        a2_steady_fixed=fixed,
+        A2_ini_fit=(float(params[i_a0]) / a2s_val) if fit_a2_ini and a2s_val != 0 else None,
         B_err_jacobian=float(jac_err[0]),
         error_method=method,
         B_exponential=Bx,
@@ -280,34 +337,62 @@ def decay_from_saved_run(path):
 
     tau is (1.18) of the final drive: tau = zeta0 sqrt(T_s) t / 2 with the engine's T_s.
     """
-    from .dsmc.io import load_run
+    tau, a2, headers = decay_from_saved_runs([path])
+    return tau, a2, headers[0]
 
-    try:
-        run = load_run(path)
-    except (OSError, ValueError, KeyError) as e:
-        raise ValueError(f"cannot read saved run {path}: {e}") from None
-    header = run["header"]
-    ks = [k for k, st in enumerate(header["stages"]) if st["outputs"] > 0]
-    if not ks:
-        raise ValueError(f"saved run {path} has no outputs to fit")
-    k = ks[-1]
+
+def decay_from_saved_runs(paths):
+    """`decay_from_saved_run` of several runs of one experiment (different seeds) pooled into one
+    ensemble: (tau, a2 (sum of realisations, K), headers). See `dsmc.io.load_runs_pooled`."""
+    from .dsmc.io import load_runs_pooled
+
+    headers, arrays, k = load_runs_pooled(paths)
+    header = headers[0]
     T_s = header["stages"][k]["T_s"]
     alpha, dim = header["settings"]["alpha"], header["settings"]["dim"]
-    tau = np.asarray(run[f"stage{k}_t"]) * float(theory.zeta0(alpha, dim)) * math.sqrt(T_s) / 2
+    tau = np.asarray(arrays[f"stage{k}_t"]) * float(theory.zeta0(alpha, dim)) * math.sqrt(T_s) / 2
     if tau.ndim == 2:  # a grid in collisions per particle: each realisation's own times; fit at their mean
         tau = tau.mean(axis=0)
-    a2 = np.asarray(run[f"stage{k}_a2"], float)  # (realisations, K), as dsmc.io writes it
+    a2 = np.asarray(arrays[f"stage{k}_a2"], float)  # (realisations, K), as dsmc.io writes it
     if a2.ndim != 2 or a2.shape[1] != len(tau):
-        raise ValueError(f"saved run {path}: per-realisation a2 has shape {a2.shape}, expected (realisations, {len(tau)})")
-    return tau, a2, header
+        raise ValueError(f"saved run {paths}: per-realisation a2 has shape {a2.shape}, expected (realisations, {len(tau)})")
+    return tau, a2, headers
 
 
-def fit_B_saved_run(path, **kw) -> BFit:
-    """`fit_B` on the final stage of a run saved by `kovacs --engine dsmc --out FILE`."""
-    tau, a2, header = decay_from_saved_run(path)
+def fit_B_saved_run(path, *, a2_steady=None, a2_steady_err=None, **kw) -> BFit:
+    """`fit_B` on the final stage of a run saved by `kovacs --engine dsmc --out FILE`.
+
+    `path` may be a list of runs of the same experiment with different seeds (pooled, see
+    `decay_from_saved_runs`). `a2_steady`: None (fit it), "calibration" (fix it to the steady a2
+    that the run's calibration measured, with its error), or a number (with `a2_steady_err`, default 0).
+    """
+    path = path if isinstance(path, (str, bytes)) or not hasattr(path, "__iter__") else list(path)
+    tau, a2, headers = decay_from_saved_runs(path)
+    header = headers[0]
     st = header["settings"]
-    f = fit_B(tau, per_realisation=a2, alpha=st["alpha"], dim=st["dim"], **kw)
-    f.meta.update({"from": str(path), "alpha": st["alpha"], "dim": st["dim"], "particles": st["particles"],
-                   "realisations": st["realisations"], "seed": st["seed"],
-                   "calibration": header.get("calibration")})
+    source = "fitted"
+    if isinstance(a2_steady, str):
+        if a2_steady != "calibration":
+            raise ValueError(f"a2_steady must be None, 'calibration' or a number, got {a2_steady!r}")
+        if a2_steady_err:
+            raise ValueError("a2_steady_err is not used with a2_steady='calibration' (the calibration's own error is)")
+        if (header.get("result") or {}).get("output_grid") == "s":
+            # an s output is the state right after a collision (event-sampled): its a2 is not the
+            # time-averaged steady a2 of the calibration (an O(1/N) offset, docs/dsmc.md)
+            raise ValueError("a2_steady='calibration' needs a run on a time grid: this run's outputs are in "
+                             "collisions per particle (s), whose steady a2 sits O(1/N) off the calibration's")
+        cal = header.get("calibration")
+        if not cal or cal.get("a2_steady") is None:
+            raise ValueError(f"saved run {path} holds no calibration with a measured a2_s to fix a2_s to")
+        a2_steady, a2_steady_err, source = float(cal["a2_steady"]), float(cal["a2_steady_err"]), "calibration"
+    elif a2_steady is not None:
+        a2_steady, a2_steady_err, source = float(a2_steady), float(a2_steady_err or 0.0), "given"
+    f = fit_B(tau, per_realisation=a2, alpha=st["alpha"], dim=st["dim"], a2_steady=a2_steady,
+              a2_steady_err=a2_steady_err or 0.0, **kw)
+    paths = [str(p) for p in ([path] if isinstance(path, (str, bytes)) or not hasattr(path, "__iter__") else path)]
+    seeds = [h["settings"]["seed"] for h in headers]
+    f.meta.update({"from": paths[0] if len(paths) == 1 else paths, "alpha": st["alpha"], "dim": st["dim"],
+                   "particles": st["particles"], "realisations": int(a2.shape[0]),
+                   "seed": seeds[0] if len(seeds) == 1 else seeds, "runs_pooled": len(paths),
+                   "a2_steady_source": source, "calibration": header.get("calibration")})
     return f

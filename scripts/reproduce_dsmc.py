@@ -10,12 +10,16 @@ The DSMC hump beta - 1 is drawn beside
   the measured a2(t_w) - a2_s, as the paper does);
 
 and B is fitted to the a2 decay (Fig. 4) with `granular_jax.fit` (bootstrap
-errors over realisations). Writes PNGs, `table1.md` and `results.json` into
---outdir.
+errors over realisations), once with a2_s free and once with a2_s fixed to the
+steady a2 that the run's calibration measured. Writes PNGs, `table1.md` and
+`results.json` into --outdir. `--from-runs` rebuilds them from saved runs; runs
+of the same experiment with different seeds (same alpha, N, programme and
+calibration) are pooled into one ensemble.
 
     python scripts/reproduce_dsmc.py --quick              # seconds: the default test suite runs this
     python scripts/reproduce_dsmc.py                      # the documented size (see docs/results.md)
     python scripts/reproduce_dsmc.py --alphas 0.3 --particles 1024 --realisations 8000
+    python scripts/reproduce_dsmc.py --from-runs s1/run_alpha0.8.npz s2/run_alpha0.8.npz --outdir pooled
 """
 
 from __future__ import annotations
@@ -48,45 +52,69 @@ def run_alpha(alpha, *, particles, realisations, F, tau_max, outputs, seed, dim=
 
 
 def summarise(path, *, wall=None, window=None, n_bootstrap=200):
-    """Everything the figures and tables need, from a saved run (also for runs made earlier)."""
+    """Everything the figures and tables need, from a saved run (also for runs made earlier), or from
+    a list of saved runs of one experiment with different seeds, pooled into one ensemble."""
     from granular_jax import theory
+    from granular_jax.dsmc.ensemble import pooled_statistics
     from granular_jax.dsmc.io import load_run
     from granular_jax.fit import fit_B_saved_run
 
-    header = load_run(path)["header"]
-    st, rd = header["settings"], header["result"]
-    alpha, dim, seed = st["alpha"], st["dim"], st["seed"]
-    particles, realisations = st["particles"], st["realisations"]
-    F = header["programme"]["meta"].get("temperature_change")
+    paths = [path] if isinstance(path, str) else list(path)
+    path = paths[0] if len(paths) == 1 else paths
     nan = lambda v: math.nan if v is None else v  # noqa: E731
-
-    arr = lambda k: np.asarray([nan(v) for v in rd[k]], float)  # noqa: E731
-    res = SimpleNamespace(  # the saved KovacsResult, as arrays
-        tau=np.asarray(rd["tau"], float), beta_minus_1=arr("beta_minus_1"), beta_minus_1_err=arr("beta_minus_1_err"),
-        a2=arr("a2"), a2_err=arr("a2_err"), extremum=rd["extremum"], A2_ini=rd.get("A2_ini"),
-        A2_ini_err=rd.get("A2_ini_err"), meta={"calibration": header["calibration"]},
-    )
-    if wall is None:
-        wall = rd.get("wall_s")
+    if len(paths) == 1:
+        header = load_run(paths[0], names=())["header"]
+        rd = header["result"]
+        arr = lambda k: np.asarray([nan(v) for v in rd[k]], float)  # noqa: E731
+        res = SimpleNamespace(  # the saved KovacsResult, as arrays
+            tau=np.asarray(rd["tau"], float), beta_minus_1=arr("beta_minus_1"), beta_minus_1_err=arr("beta_minus_1_err"),
+            a2=arr("a2"), a2_err=arr("a2_err"), extremum=rd["extremum"], A2_ini=rd.get("A2_ini"),
+            A2_ini_err=rd.get("A2_ini_err"), meta={"calibration": header["calibration"]},
+        )
+        seed, realisations = header["settings"]["seed"], header["settings"]["realisations"]
+        if wall is None:
+            wall = rd.get("wall_s")
+    else:
+        tau_p, ps, headers = pooled_statistics(paths)
+        header = headers[0]
+        res = SimpleNamespace(tau=tau_p, **{k: ps[k] for k in ("beta_minus_1", "beta_minus_1_err", "a2", "a2_err",
+                                                               "extremum", "A2_ini", "A2_ini_err")},
+                              meta={"calibration": header["calibration"]})
+        seed = [h["settings"]["seed"] for h in headers]
+        realisations = sum(h["settings"]["realisations"] for h in headers)
+        if wall is None:
+            walls = [h["result"].get("wall_s") for h in headers]
+            wall = sum(walls) if all(w is not None for w in walls) else None
+    st = header["settings"]
+    alpha, dim, particles = st["alpha"], st["dim"], st["particles"]
+    F = header["programme"]["meta"].get("temperature_change")
+    boot_seed = seed if isinstance(seed, int) else seed[0]
     try:
-        fit = fit_B_saved_run(path, window=window, n_bootstrap=n_bootstrap, seed=seed)
+        fit = fit_B_saved_run(path, window=window, n_bootstrap=n_bootstrap, seed=boot_seed)
     except ValueError as e:  # too little data for a fit (e.g. --quick at alpha = 0.8): say so, keep the run
         print(f"alpha = {alpha}: {e}", file=sys.stderr)
         fit = None
+    try:  # a2_s fixed to the calibration's measured steady a2 (same N, scheme, dtype): only B from the decay
+        fit_cal = fit_B_saved_run(path, window=window, n_bootstrap=n_bootstrap, seed=boot_seed, a2_steady="calibration")
+    except ValueError as e:
+        print(f"alpha = {alpha} (a2_s from the calibration): {e}", file=sys.stderr)
+        fit_cal = None
     a2s_th, a2h_th, B_th = (float(f(alpha, dim)) for f in (theory.a2_steady, theory.a2_hcs, theory.B_explicit))
     cal = res.meta["calibration"]
     a2_ini_meas = float(res.a2[0])
     raw = np.asarray(theory.hump(res.tau, a2h_th, a2s_th, B_th))
     # The paper's route (Fig. 4 inset): the log-slope of a2 - a2_s with a2_s from (1.10), not measured.
-    from granular_jax.fit import decay_from_saved_run, fit_exponential
+    from granular_jax.fit import decay_from_saved_runs, fit_exponential
 
-    tau_d, per_r, _ = decay_from_saved_run(path)
+    tau_d, per_r, _ = decay_from_saved_runs(paths)
     m_d, e_d = per_r.mean(0), per_r.std(0, ddof=1) / math.sqrt(per_r.shape[0])
     sel = tau_d <= 3.0 / (4 * float(theory.B_explicit(alpha, dim)))
     B_log_th, B_log_th_err = fit_exponential(tau_d[sel], m_d[sel], e_d[sel], float(theory.a2_steady(alpha, dim)), m_d[0])
     B_used = fit.B if fit is not None else math.nan
     improved = np.asarray(theory.hump(res.tau, a2h_th, a2s_th, B_used))
     improved_da2 = np.asarray(theory.hump(res.tau, a2_ini_meas, cal["a2_steady"], B_used))
+    B_cal = fit_cal.B if fit_cal is not None else math.nan
+    improved_da2_cal = np.asarray(theory.hump(res.tau, a2_ini_meas, cal["a2_steady"], B_cal))
     ex = res.extremum
     return {
         "alpha": alpha,
@@ -103,6 +131,7 @@ def summarise(path, *, wall=None, window=None, n_bootstrap=200):
         "raw_theory": raw.tolist(),
         "improved_theory": improved.tolist(),
         "improved_theory_measured_da2": improved_da2.tolist(),
+        "improved_theory_measured_da2_calibrated_B": improved_da2_cal.tolist(),
         "extremum": ex,
         "signal_to_noise": (abs(ex["beta_minus_1"]) / ex["beta_minus_1_err"]) if ex.get("beta_minus_1_err") else None,
         "raw_theory_extremum": dict(zip(("tau", "beta_minus_1"), map(float, theory.hump_extremum(a2h_th, a2s_th, B_th)))),
@@ -116,6 +145,10 @@ def summarise(path, *, wall=None, window=None, n_bootstrap=200):
         "B_fit_method": fit.error_method if fit else "fit failed",
         "a2_steady_fit": fit.a2_steady_fit if fit else None,
         "a2_steady_fit_err": fit.a2_steady_fit_err if fit else None,
+        "B_fit_calibrated_a2s": fit_cal.B if fit_cal else None,
+        "B_fit_calibrated_a2s_err": fit_cal.B_err if fit_cal else None,
+        "chi2_dof_calibrated_a2s": fit_cal.chi2_dof if fit_cal else None,
+        "runs_pooled": len(paths),
         "B_exponential": fit.B_exponential if fit else None,
         "B_log_slope_theory_a2s": B_log_th,
         "B_log_slope_theory_a2s_err": B_log_th_err,
@@ -124,7 +157,7 @@ def summarise(path, *, wall=None, window=None, n_bootstrap=200):
         "B_eqB": B_th,
         "B_gmt12": float(theory.B_gmt12(alpha, dim)),
         "B_paper_dsmc": PAPER_B_DSMC.get(alpha),
-        "run_file": path,
+        "run_file": path,  # a list for pooled runs
     }
 
 
@@ -133,11 +166,14 @@ def window_dependence(path, windows, n_bootstrap=100):
 
     out = []
     for w in windows:
-        try:
-            f = fit_B_saved_run(path, window=w, n_bootstrap=n_bootstrap)
-            out.append({"window": list(w), "B": f.B, "B_err": f.B_err, "chi2_dof": f.chi2_dof})
-        except ValueError as e:
-            out.append({"window": list(w), "error": str(e)})
+        row = {"window": list(w)}
+        for key, a2s in (("", None), ("_calibrated_a2s", "calibration")):
+            try:
+                f = fit_B_saved_run(path, window=w, n_bootstrap=n_bootstrap, a2_steady=a2s)
+                row.update({f"B{key}": f.B, f"B{key}_err": f.B_err, f"chi2_dof{key}": f.chi2_dof})
+            except ValueError as e:
+                row[f"error{key}"] = str(e)
+        out.append(row)
     return out
 
 
@@ -156,9 +192,13 @@ def plot_humps(results, path):
             ax.plot(tau, r["improved_theory"], "-", label=f"(2.13), fitted B = {r['B_fit']:.3f}")
         if r["alpha"] > 0.7071 and r["B_fit"] is not None:
             ax.plot(tau, r["improved_theory_measured_da2"], ":", label="fitted B and measured $a_2(t_w)-a_2^s$")
+            if r.get("B_fit_calibrated_a2s"):
+                ax.plot(tau, r["improved_theory_measured_da2_calibrated_B"], "-.",
+                        label=f"B = {r['B_fit_calibrated_a2s']:.3f} (calibrated $a_2^s$), measured difference")
         ax.axhline(0, color="0.6", lw=0.8)
         sn = r["signal_to_noise"]
-        ax.set_title(f"alpha = {r['alpha']}: N = {r['particles']}, M = {r['realisations']}, S/N = {sn:.1f}" if sn else f"alpha = {r['alpha']}")
+        ax.set_title(f"alpha = {r['alpha']}: N = {r['particles']}, M = {r['realisations']}"
+                     + (f", S/N = {sn:.1f}" if sn else ", extremum not resolved"), fontsize=9)
         ax.set_xlabel(r"$\tau - \tau_w$")
         ax.set_ylabel(r"$\beta - 1$")
         ax.ticklabel_format(axis="y", style="sci", scilimits=(-2, 2))
@@ -184,6 +224,10 @@ def plot_a2_decay(r, path):
     fig, ax = plt.subplots(figsize=(5.5, 4), layout="constrained")
     ax.errorbar(tau, a2, yerr=e, fmt="o", ms=3, label="DSMC")
     ax.plot(tau, fitted, "-", label=f"(1.17) fit: B = {r['B_fit']:.3f} ± {r['B_fit_err']:.3f}")
+    if r.get("B_fit_calibrated_a2s"):
+        fc = np.asarray(model_a2(jnp.asarray([r["B_fit_calibrated_a2s"], r["calibration"]["a2_steady"]]), jnp.asarray(tau), a2[0]))
+        ax.plot(tau, fc, "--", label=f"a2_s from the calibration: B = {r['B_fit_calibrated_a2s']:.3f} ± "
+                                     f"{r['B_fit_calibrated_a2s_err']:.3f}")
     ax.axhline(r["calibration"]["a2_steady"], ls="--", c="0.5", label=f"calibrated $a_2^s$ = {r['calibration']['a2_steady']:.4f}")
     ax.axvspan(*r["window"], color="0.9", zorder=0, label="fit window")
     ax.set_xlabel(r"$\tau - \tau_w$")
@@ -191,10 +235,12 @@ def plot_a2_decay(r, path):
     ax.set_title(f"Fig. 4: kurtosis decay, alpha = {r['alpha']}")
     ax.legend(fontsize=8)
     ins = ax.inset_axes([0.55, 0.35, 0.4, 0.3])
-    d = a2 - r["a2_steady_fit"]
+    sgn = 1.0 if a2[0] >= r["a2_steady_fit"] else -1.0  # at alpha = 0.8 the decay is from below
+    d = sgn * (a2 - r["a2_steady_fit"])
     ok = d > 2 * e
     ins.semilogy(tau[ok], d[ok], "o", ms=2)
     ins.semilogy(tau, np.abs(fitted - r["a2_steady_fit"]), "-")
+    ins.set_ylabel(r"$|a_2 - a_2^s|$", fontsize=7)
     ins.set_xlabel(r"$\tau-\tau_w$", fontsize=7)
     ins.tick_params(labelsize=6)
     fig.savefig(path, dpi=130)
@@ -203,22 +249,37 @@ def plot_a2_decay(r, path):
 
 def table1_markdown(results):
     lines = [
-        "| alpha | B from DSMC (here) | B, paper's route (log-slope, a2_s of (1.10)) | B from DSMC (paper) | B from (1.15) | B from (eq:B) | (here - paper) / sigma | N x M |",
-        "|---|---|---|---|---|---|---|---|",
+        "| alpha | B from DSMC (here, a2_s fitted) | B, a2_s from the calibration | B, paper's route (log-slope, a2_s of (1.10)) | B from DSMC (paper) | B from (1.15) | B from (eq:B) | (here - paper) / sigma | N x M |",
+        "|---|---|---|---|---|---|---|---|---|",
     ]
     for r in results:
         p = r["B_paper_dsmc"]
         if r["B_fit"] is None:
-            lines.append(f"| {r['alpha']} | fit failed | | {p} | {r['B_gmt12']:.3f} | {r['B_eqB']:.3f} | | {r['particles']} x {r['realisations']} |")
+            lines.append(f"| {r['alpha']} | fit failed | | | {p} | {r['B_gmt12']:.3f} | {r['B_eqB']:.3f} | | {r['particles']} x {r['realisations']} |")
             continue
         pull = f"{(r['B_fit'] - p) / r['B_fit_err']:+.1f}" if p is not None else ""
         lines.append(
             f"| {r['alpha']} | {r['B_fit']:.3f} ± {r['B_fit_err']:.3f} | "
+            + (f"{r['B_fit_calibrated_a2s']:.3f} ± {r['B_fit_calibrated_a2s_err']:.3f}" if r.get("B_fit_calibrated_a2s") else "")
+            + " | "
             + (f"{r['B_log_slope_theory_a2s']:.3f} ± {r['B_log_slope_theory_a2s_err']:.3f}" if r.get("B_log_slope_theory_a2s") else "")
             + f" | {p if p is not None else ''} | {r['B_gmt12']:.3f} | "
             f"{r['B_eqB']:.3f} | {pull} | {r['particles']} x {r['realisations']} |"
         )
     return "\n".join(lines) + "\n"
+
+
+def _experiments(paths):
+    """Saved runs grouped by experiment (`dsmc.io.experiment_key`: all but seed and realisations
+    equal), in order; each group is pooled by `summarise`, a run alone stays alone."""
+    from granular_jax.dsmc.io import experiment_key, load_run
+
+    groups = {}
+    for p in paths:
+        h = load_run(p, names=())["header"]
+        key = p if (h.get("result") or {}).get("reads_ensemble") else experiment_key(h)
+        groups.setdefault(key, []).append(p)
+    return [g[0] if len(g) == 1 else g for g in groups.values()]
 
 
 def main(argv=None):
@@ -243,10 +304,10 @@ def main(argv=None):
         args.particles, args.realisations, args.outputs, args.tau_max = 64, 64, 16, 1.0
     os.makedirs(args.outdir, exist_ok=True)
     results = []
-    for path in args.from_runs or []:
-        r = summarise(path)
+    for group in _experiments(args.from_runs or []):
+        r = summarise(group)
         B0 = r["B_eqB"]
-        r["window_dependence"] = window_dependence(path, [(0.0, 2.0 / (4 * B0)), (0.0, 3.0 / (4 * B0)), (0.0, 4.0 / (4 * B0)), (0.05, 3.0 / (4 * B0))])
+        r["window_dependence"] = window_dependence(r["run_file"], [(0.0, 2.0 / (4 * B0)), (0.0, 3.0 / (4 * B0)), (0.0, 4.0 / (4 * B0)), (0.05, 3.0 / (4 * B0))])
         results.append(r)
     for a in ([] if args.from_runs else args.alphas):
         r = run_alpha(a, particles=args.particles, realisations=args.realisations, F=args.temperature_change,

@@ -63,6 +63,7 @@ def test_gpu_fig3b_tiny_runs_on_cpu(tmp_path, capsys):
     d = mod.main(["--tiny", "--calibration", str(cal), "--json", str(out)])
     assert d["realisations"] == 64 and d["particles"] == 64 and d["calibration_s"] == 0.0
     assert d["run_s"] > 0 and d["compile_s"] > 0 and d["candidate_slots"] > 0
+    assert d["traces_during_run"] == 0  # precompile covered every configuration: run_s holds no compilation
     assert len(d["tau"]) == 7 and len(d["beta_minus_1"]) == 7 and "beta_minus_1" in d["extremum"]  # may be None: tiny
     saved = json.loads(out.read_text())
     assert saved["device_kind"] and saved["backend"] == jax.default_backend()

@@ -82,3 +82,59 @@ def test_bad_input():
         fit.fit_B(TAU, np.ones_like(TAU), np.zeros_like(TAU))
     with pytest.raises(ValueError, match="fewer than 4 points"):
         fit.fit_B(TAU, np.ones_like(TAU), np.ones_like(TAU), window=(0.9, 0.95))
+
+
+def test_fixed_a2s_recovers_B_and_shrinks_its_error():
+    # a2_s known exactly: B alone is fitted, within 3 of its (bootstrap) sigma. With independent points
+    # (rho = 0, so the weights are right) fixing a parameter B correlates with can only shrink B's error.
+    # (With strongly correlated points it need not: a common offset is then absorbed by a free a2_s.)
+    for s in range(2):
+        R = synthetic(s, rho=0.0)
+        # same shapes as _fits (n_bootstrap=60): the free fit reuses that compilation
+        free = fit.fit_B(TAU, per_realisation=R, alpha=0.3, window=(0.0, 0.5), n_bootstrap=60, seed=s)
+        fixed = fit.fit_B(TAU, per_realisation=R, alpha=0.3, window=(0.0, 0.5), n_bootstrap=60, seed=s,
+                          a2_steady=A2S_TRUE)
+        assert fixed.a2_steady_fixed and not free.a2_steady_fixed
+        assert fixed.a2_steady_fit == A2S_TRUE and fixed.a2_steady_fit_err == 0.0
+        assert abs(fixed.B - B_TRUE) < 3 * fixed.B_err, (fixed.B, fixed.B_err)
+        assert fixed.B_err < free.B_err, (fixed.B_err, free.B_err)
+
+
+def test_fixed_a2s_error_is_propagated_with_its_sensitivity():
+    # Noise-free curve: B(a2_s) by central finite difference gives dB/da2_s; the Jacobian error with
+    # a2_steady_err = e must equal sqrt(base^2 + (dB/da2_s e)^2), and the bootstrap error must grow.
+    true = np.asarray(fit.model_a2(jnp.array([B_TRUE, A2S_TRUE]), jnp.asarray(TAU), A2_INI))
+    err = np.full_like(TAU, 1e-3)
+    h, e = 1e-4, 2e-3
+    Bp = fit.fit_B(TAU, true, err, alpha=0.3, window=(0.0, 0.5), a2_steady=A2S_TRUE + h).B
+    Bm = fit.fit_B(TAU, true, err, alpha=0.3, window=(0.0, 0.5), a2_steady=A2S_TRUE - h).B
+    dB = (Bp - Bm) / (2 * h)
+    base = fit.fit_B(TAU, true, err, alpha=0.3, window=(0.0, 0.5), a2_steady=A2S_TRUE)
+    withe = fit.fit_B(TAU, true, err, alpha=0.3, window=(0.0, 0.5), a2_steady=A2S_TRUE, a2_steady_err=e)
+    assert base.B == pytest.approx(B_TRUE, rel=1e-5)
+    assert abs(dB) > 1.0  # B does depend on a2_s: the check below is not 0 = 0
+    # the LM optimum is good to ~1e-6 relative in B, so dB carries ~2e-6 * B / h ~ 4% error at most
+    assert withe.B_err_jacobian == pytest.approx(math.hypot(base.B_err_jacobian, dB * e), rel=0.05)
+    R = synthetic(0)
+    b0 = fit.fit_B(TAU, per_realisation=R, alpha=0.3, window=(0.0, 0.5), n_bootstrap=60, a2_steady=A2S_TRUE)
+    b1 = fit.fit_B(TAU, per_realisation=R, alpha=0.3, window=(0.0, 0.5), n_bootstrap=60, a2_steady=A2S_TRUE,
+                   a2_steady_err=e)
+    assert b1.B_err > b0.B_err
+
+
+def test_fixed_a2s_with_fitted_a2_ini_is_exact_on_a_noise_free_curve():
+    true = np.asarray(fit.model_a2(jnp.array([B_TRUE, A2S_TRUE]), jnp.asarray(TAU), A2_INI))
+    f = fit.fit_B(TAU, true, np.full_like(TAU, 1e-4), alpha=0.3, window=(0.0, 0.5), a2_steady=A2S_TRUE,
+                  fit_a2_ini=True)
+    assert f.B == pytest.approx(B_TRUE, rel=1e-5)
+    assert f.A2_ini_fit == pytest.approx(A2_INI / A2S_TRUE, rel=1e-5)
+    assert f.n_points == int(np.sum(TAU <= 0.5))  # chi2/dof counts two free parameters: B and a2_ini
+
+
+def test_fixed_a2s_bad_input():
+    with pytest.raises(ValueError, match="a2_steady_err finite and >= 0"):
+        fit.fit_B(TAU, np.ones_like(TAU), np.ones_like(TAU), a2_steady=0.1, a2_steady_err=-1.0)
+    with pytest.raises(ValueError, match="a2_steady must be finite"):
+        fit.fit_B(TAU, np.ones_like(TAU), np.ones_like(TAU), a2_steady=float("nan"))
+    with pytest.raises(ValueError, match="only used with a fixed a2_steady"):
+        fit.fit_B(TAU, np.ones_like(TAU), np.ones_like(TAU), a2_steady_err=0.01)

@@ -47,7 +47,7 @@ def _run(devices, scheme="lazy", chunk=20000):
     return r, recs
 
 
-@pytest.mark.parametrize("scheme", ["lazy"])  # the sharded loop wraps the whole step: scheme-agnostic
+@pytest.mark.parametrize("scheme", ["lazy", "kicks"])  # the sharded loop wraps the whole step: checked for both
 def test_two_devices_bit_identical_per_realisation(scheme):
     r1, rec1 = _run(None, scheme)
     r2, rec2 = _run(jax.devices()[:2], scheme, chunk=37)  # a different chunk too: still a pure pause

@@ -22,7 +22,7 @@ import numpy as np
 
 from ..result import to_json_value
 
-__all__ = ["save_run", "load_run", "load_state", "FORMAT"]
+__all__ = ["save_run", "load_run", "load_runs_pooled", "experiment_key", "load_state", "FORMAT"]
 
 FORMAT = "granular-jax-dsmc-run"
 
@@ -49,7 +49,8 @@ def save_run(path, *, programme, runner, records, calibration, result=None):
         "version": 1,
         "programme": programme.to_dict(),
         "settings": {"alpha": runner.alpha, "dim": runner.dim, "particles": runner.N, "realisations": runner.R,
-                     "seed": runner.seed, "dtype": runner.dtype, "scheme": runner.scheme},
+                     "seed": runner.seed, "dtype": runner.dtype, "scheme": runner.scheme,
+                     "first_realisation": runner.first},
         "calibration": None if calibration is None else {k: calibration[k] for k in
                                                           ("c", "c_err", "a2_steady", "a2_steady_err")},
         "stages": stages,
@@ -60,17 +61,106 @@ def save_run(path, *, programme, runner, records, calibration, result=None):
         np.savez_compressed(f, header=np.array(json.dumps(to_json_value(header))), **arrays)
 
 
-def load_run(path) -> dict:
-    """{"header": dict, name: array, ...} of a file written by `save_run`."""
+def load_run(path, names=None) -> dict:
+    """{"header": dict, name: array, ...} of a file written by `save_run` (only `names`, if given:
+    `names=()` reads the header alone, without decompressing the final state)."""
     with np.load(path, allow_pickle=False) as z:
         header = json.loads(str(z["header"]))
         if header.get("format") != FORMAT:
             raise ValueError(f"{path} is not a {FORMAT} file")
         out = {"header": header}
         for k in z.files:
-            if k != "header":
+            if k != "header" and (names is None or k in names):
                 out[k] = z[k]
     return out
+
+
+def _final_stage(header, path):
+    ks = [k for k, st in enumerate(header["stages"]) if st["outputs"] > 0]
+    stopped = bool((header.get("result") or {}).get("interrupted"))
+    if not ks and not stopped:
+        raise ValueError(f"{path} has no outputs")
+    if not ks or ks[-1] != len(header["stages"]) - 1:
+        raise ValueError(f"{path} stopped (interrupted) before its final stage: no decay after t_w to use")
+    return ks[-1]
+
+
+_PER_RUN = ("seed", "realisations", "first_realisation")  # what may differ between pooled runs
+
+
+def experiment_key(header):
+    """What must be equal for saved runs to be one experiment: settings other than the seed and the
+    realisations, the programme, the calibration, the stages (their T_s and numbers of outputs)."""
+    st = {k: v for k, v in header["settings"].items() if k not in _PER_RUN}
+    stages = [(s["name"], s["T_s"], s["outputs"]) for s in header["stages"]]
+    return json.dumps([st, header["programme"], header.get("calibration"), stages], sort_keys=True)
+
+
+def _differs(h, ref):
+    parts = {"settings": lambda x: {k: v for k, v in x["settings"].items() if k not in _PER_RUN},
+             "programme": lambda x: x["programme"], "calibration": lambda x: x.get("calibration"),
+             "stages (T_s or outputs)": lambda x: x["stages"]}
+    return [name for name, f in parts.items() if json.dumps(f(h), sort_keys=True) != json.dumps(f(ref), sort_keys=True)]
+
+
+def load_runs_pooled(paths):
+    """(headers, arrays, k): the final stage k's arrays of saved runs of one experiment, realisations
+    concatenated in the order given.
+
+    The runs must differ only in seed, number of realisations and first realisation (blocks of one seed
+    run on several hosts, `first_realisation`): equal `experiment_key` otherwise, the same output times,
+    and no realisation twice (the same (seed, realisation index) is a copy, not new data). Realisations
+    are independent, so the pool is one larger ensemble. A programme that reads the ensemble (the
+    tau_w procedure: T_s from each run's own ensemble) cannot be pooled. Per-realisation times (s
+    grids) are concatenated like the rest.
+    """
+    paths = [paths] if isinstance(paths, (str, bytes)) or not hasattr(paths, "__iter__") else list(paths)
+    if not paths:
+        raise ValueError("no saved run given")
+    headers, stages, arrays = [], [], {}
+    for p in paths:
+        try:
+            h = load_run(p, names=())["header"]
+            k = _final_stage(h, p)
+            run = load_run(p, names=[f"stage{k}_{name}" for name in ("t", "T", "a2", "s")])
+        except (OSError, ValueError, KeyError) as e:
+            raise ValueError(f"cannot use saved run: {e}") from None
+        headers.append(h)
+        stages.append(k)
+        for name in ("t", "T", "a2", "s"):
+            arrays.setdefault(f"stage{k}_{name}", []).append(run[f"stage{k}_{name}"])
+    if len(paths) > 1:
+        for p, h in zip(paths, headers):
+            if (h.get("result") or {}).get("reads_ensemble"):
+                raise ValueError(f"saved run {p} reads its ensemble (T_s from its own mean T, the tau_w "
+                                 "procedure): runs of it are not one experiment and cannot be pooled")
+        for p, h in zip(paths[1:], headers[1:]):
+            diff = _differs(h, headers[0])
+            if diff:
+                raise ValueError(f"saved run {p} is not the same experiment as {paths[0]} ({', '.join(diff)} differ): "
+                                 "only runs differing in seed and realisations can be pooled")
+        seen = {}
+        for p, h in zip(paths, headers):
+            st = h["settings"]
+            lo = int(st.get("first_realisation", 0))
+            for q, (qlo, qhi) in seen.get(st["seed"], []):
+                if lo < qhi and qlo < lo + st["realisations"]:
+                    raise ValueError(f"saved runs {q} and {p} hold the same realisations (seed {st['seed']}, "
+                                     "overlapping realisation indices): copies, not new data")
+            seen.setdefault(st["seed"], []).append((p, (lo, lo + st["realisations"])))
+    k = stages[0]
+    ts = arrays[f"stage{k}_t"]
+    if ts[0].ndim == 1:  # a time grid: one set of output times for all
+        for p, t, h in zip(paths[1:], ts[1:], headers[1:]):
+            if t.shape != ts[0].shape or not np.allclose(t, ts[0], rtol=1e-9, atol=0):
+                why = " (it was interrupted)" if (h.get("result") or {}).get("interrupted") else ""
+                raise ValueError(f"saved run {p} has other output times than {paths[0]}{why}")
+        arrays[f"stage{k}_t"] = ts[0]
+    else:
+        arrays[f"stage{k}_t"] = np.concatenate(ts, axis=0)
+    for name in ("T", "a2", "s"):
+        arrays[f"stage{k}_{name}"] = np.concatenate(arrays[f"stage{k}_{name}"], axis=0)
+    return headers, arrays, k
 
 
 def load_state(path, runner=None):

@@ -46,7 +46,7 @@ from ..programme import (
 from ..result import KovacsResult
 from . import observables as obs
 from .calibration import calibrate, progress_bar
-from .extremum import bootstrap_extremum, fit_extremum_status
+from .ensemble import kovacs_statistics
 from .runner import Runner
 from .validate import check_settings
 
@@ -306,43 +306,13 @@ def kovacs_result(final, programme, runner, cal, *, n_boot=100, wall=None, compl
         tau = tau.mean(axis=0) if tau.shape[0] else np.zeros(tau.shape[1])
     T, a2 = final["T"], final["a2"]
     K = tau.size
-    c_rel = 0.0 if cal is None else cal["c_err"] / cal["c"] / 2
-    if K:
-        b, b_err = obs.jackknife_beta(T, T_s)
-        b_err = np.sqrt(b_err**2 + c_rel**2)
-        a2m, a2e = obs.mean_err(a2)
-        Tm, Te = obs.mean_err(T)
-    else:
-        b = b_err = a2m = a2e = Tm = Te = np.zeros(0)
     # a2 at t_w: the per-realisation a2 measured at the final stage's start (the state at t_w)
-    a2_w = final.get("a2_start") if "a2_start" in final else (a2[:, 0] if K else None)
-    a2_ini, a2_ini_e = (obs.mean_err(a2_w) if a2_w is not None else (None, None))
-    A2_ini = A2_ini_err = A2_ini_raw = None
-    if cal is not None and a2_ini is not None and cal["a2_steady"] != 0:
-        # Ratio of bias-corrected a2 (the O(1/N) estimator bias, -(2 + (d+12) a2)/(dN), does not cancel
-        # in a ratio that differs from 1); the raw ratio is kept as meta A2_ini_raw.
-        a2s, a2s_e = cal["a2_steady"], cal["a2_steady_err"]
-        A2_ini_raw = float(a2_ini / a2s)
-        g = 1.0 / (1 - (d + 12) / (d * N))  # d(corrected)/d(raw)
-        num, den = float(obs.bias_corrected_a2(a2_ini, d, N)), float(obs.bias_corrected_a2(a2s, d, N))
-        if den != 0:
-            A2_ini = num / den
-            A2_ini_err = float(abs(A2_ini) * math.hypot(g * a2_ini_e / num if num and np.isfinite(a2_ini_e) else 0,
-                                                        g * a2s_e / den))
+    a2_w = final.get("a2_start") if "a2_start" in final else None
+    st = kovacs_statistics(tau, T, a2, T_s, cal, dim=d, particles=N, a2_w=a2_w, n_boot=n_boot)
+    b, b_err, a2m, a2e, Te = st["beta_minus_1"], st["beta_minus_1_err"], st["a2"], st["a2_err"], st["T_err"]
+    Tm, a2_ini, a2_ini_e, extremum = st["T"], st["a2_ini"], st["a2_ini_err"], st["extremum"]
+    A2_ini, A2_ini_err, A2_ini_raw = st["A2_ini"], st["A2_ini_err"], st["A2_ini_raw"]
     t_w = _t_w(records) if records is not None else None
-    none = {"tau": None, "beta_minus_1": None, "beta_minus_1_err": None, "tau_err": None,
-            "beta_minus_1_err_stat": None}
-    if K >= 4 and T_s > 0:
-        status = fit_extremum_status(tau, np.sqrt(T_s / np.mean(T, axis=0)) - 1, b_err)[2]
-        if status == "ok":
-            s_star, y_star, s_err, y_err = bootstrap_extremum(tau, T, T_s, n_boot=n_boot, err=b_err)
-            y_tot = math.hypot(y_err, c_rel) if math.isfinite(y_err) else y_err
-            extremum = {"tau": s_star, "beta_minus_1": y_star, "beta_minus_1_err": y_tot, "tau_err": s_err,
-                        "beta_minus_1_err_stat": y_err, "fit_status": "ok"}
-        else:  # the fit hit its k2 -> 3 bound or put tau* outside the output grid: no extremum reported
-            extremum = dict(none, fit_status=status)
-    else:
-        extremum = dict(none, fit_status="too few outputs" if T_s > 0 else "no drive")
     meta = {
         "particles": N,
         "realisations": runner.R,
