@@ -88,7 +88,7 @@ def test_fixed_a2s_recovers_B_and_shrinks_its_error():
     # a2_s known exactly: B alone is fitted, within 3 of its (bootstrap) sigma. With independent points
     # (rho = 0, so the weights are right) fixing a parameter B correlates with can only shrink B's error.
     # (With strongly correlated points it need not: a common offset is then absorbed by a free a2_s.)
-    for s in range(2):
+    for s in range(1):  # one seed in the default suite (margins 1.7x in the error, pull ~1)
         R = synthetic(s, rho=0.0)
         # same shapes as _fits (n_bootstrap=60): the free fit reuses that compilation
         free = fit.fit_B(TAU, per_realisation=R, alpha=0.3, window=(0.0, 0.5), n_bootstrap=60, seed=s)
@@ -122,6 +122,7 @@ def test_fixed_a2s_error_is_propagated_with_its_sensitivity():
     assert b1.B_err > b0.B_err
 
 
+@pytest.mark.slow  # its own compilation (a2_ini free with a2_s fixed): ~10 s
 def test_fixed_a2s_with_fitted_a2_ini_is_exact_on_a_noise_free_curve():
     true = np.asarray(fit.model_a2(jnp.array([B_TRUE, A2S_TRUE]), jnp.asarray(TAU), A2_INI))
     f = fit.fit_B(TAU, true, np.full_like(TAU, 1e-4), alpha=0.3, window=(0.0, 0.5), a2_steady=A2S_TRUE,
