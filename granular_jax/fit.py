@@ -100,9 +100,8 @@ _solve = eqx.filter_jit(_solve_one)
 @eqx.filter_jit
 def _solve_batch(params0, tau, a2, err, a2_ini, fit_a2_ini: bool, a2s_fixed=None):
     # One compiled solve for all bootstrap resamples (a fixed a2_s: one draw per resample).
-    if a2s_fixed is None:
-        return jax.vmap(lambda p, c, e, a: _solve_one(p, tau, c, e, a, fit_a2_ini))(params0, a2, err, a2_ini)
-    return jax.vmap(lambda p, c, e, a, s: _solve_one(p, tau, c, e, a, fit_a2_ini, s))(params0, a2, err, a2_ini, a2s_fixed)
+    solve = lambda p, c, e, a, s: _solve_one(p, tau, c, e, a, fit_a2_ini, s)  # noqa: E731
+    return jax.vmap(solve, in_axes=(0, 0, 0, 0, None if a2s_fixed is None else 0))(params0, a2, err, a2_ini, a2s_fixed)
 
 
 @dataclass
@@ -350,7 +349,7 @@ def decay_from_saved_runs(paths):
     header = headers[0]
     T_s = header["stages"][k]["T_s"]
     alpha, dim = header["settings"]["alpha"], header["settings"]["dim"]
-    tau = np.asarray(arrays[f"stage{k}_t"]) * float(theory.zeta0(alpha, dim)) * math.sqrt(T_s) / 2
+    tau = theory.tau_of_t(arrays[f"stage{k}_t"], T_s, alpha, dim)
     if tau.ndim == 2:  # a grid in collisions per particle: each realisation's own times; fit at their mean
         tau = tau.mean(axis=0)
     a2 = np.asarray(arrays[f"stage{k}_a2"], float)  # (realisations, K), as dsmc.io writes it

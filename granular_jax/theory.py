@@ -15,6 +15,7 @@ import jax.numpy as jnp
 __all__ = [
     "ALPHA_C",
     "zeta0",
+    "tau_of_t",
     "a2_steady",
     "a2_hcs",
     "steady_temperature",
@@ -57,6 +58,13 @@ def zeta0(alpha, dim: int = 2):
     """Cooling coefficient zeta_0, Eq. (1.8), with m = sigma = n = 1."""
     a = _f(alpha)
     return (1 - a**2) * _solid_angle_factor(dim)
+
+
+def tau_of_t(t, T_s, alpha, dim: int = 2):
+    """Rescaled time (1.18) of a drive with steady temperature T_s: tau = zeta_0 sqrt(T_s) t / 2."""
+    import numpy as np
+
+    return np.asarray(t) * float(zeta0(alpha, dim)) * np.sqrt(T_s) / 2
 
 
 def _one_minus_2a2(a):

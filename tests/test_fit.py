@@ -113,8 +113,9 @@ def test_fixed_a2s_error_is_propagated_with_its_sensitivity():
     withe = fit.fit_B(TAU, true, err, alpha=0.3, window=(0.0, 0.5), a2_steady=A2S_TRUE, a2_steady_err=e)
     assert base.B == pytest.approx(B_TRUE, rel=1e-5)
     assert abs(dB) > 1.0  # B does depend on a2_s: the check below is not 0 = 0
-    # the LM optimum is good to ~1e-6 relative in B, so dB carries ~2e-6 * B / h ~ 4% error at most
-    assert withe.B_err_jacobian == pytest.approx(math.hypot(base.B_err_jacobian, dB * e), rel=0.05)
+    # on a noise-free curve the fit converges to ~1e-12 in B, so the central difference carries only its
+    # O(h^2) truncation: measured 4e-7 relative here; 1e-4 allows for other platforms' rounding
+    assert withe.B_err_jacobian == pytest.approx(math.hypot(base.B_err_jacobian, dB * e), rel=1e-4)
     R = synthetic(0)
     b0 = fit.fit_B(TAU, per_realisation=R, alpha=0.3, window=(0.0, 0.5), n_bootstrap=60, a2_steady=A2S_TRUE)
     b1 = fit.fit_B(TAU, per_realisation=R, alpha=0.3, window=(0.0, 0.5), n_bootstrap=60, a2_steady=A2S_TRUE,

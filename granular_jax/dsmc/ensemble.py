@@ -83,7 +83,7 @@ def pooled_statistics(paths, *, n_boot=100):
     t = arrays[f"stage{k}_t"]
     if np.ndim(t) != 1:
         raise ValueError("pooling runs on a grid in collisions per particle is not supported: use time grids")
-    tau = np.asarray(t) * float(theory.zeta0(st["alpha"], st["dim"])) * math.sqrt(T_s) / 2
+    tau = theory.tau_of_t(t, T_s, st["alpha"], st["dim"])
     stats = kovacs_statistics(tau, arrays[f"stage{k}_T"], arrays[f"stage{k}_a2"], T_s, h.get("calibration"),
                               dim=st["dim"], particles=st["particles"], n_boot=n_boot)
     return tau, stats, headers

@@ -88,19 +88,22 @@ def _final_stage(header, path):
 _PER_RUN = ("seed", "realisations", "first_realisation")  # what may differ between pooled runs
 
 
+def _experiment_parts(header):
+    # what must be equal for saved runs to be one experiment, by name (for the error message)
+    return {"settings": {k: v for k, v in header["settings"].items() if k not in _PER_RUN},
+            "programme": header["programme"], "calibration": header.get("calibration"),
+            "stages (T_s or outputs)": header["stages"]}
+
+
 def experiment_key(header):
     """What must be equal for saved runs to be one experiment: settings other than the seed and the
     realisations, the programme, the calibration, the stages (their T_s and numbers of outputs)."""
-    st = {k: v for k, v in header["settings"].items() if k not in _PER_RUN}
-    stages = [(s["name"], s["T_s"], s["outputs"]) for s in header["stages"]]
-    return json.dumps([st, header["programme"], header.get("calibration"), stages], sort_keys=True)
+    return json.dumps(_experiment_parts(header), sort_keys=True)
 
 
 def _differs(h, ref):
-    parts = {"settings": lambda x: {k: v for k, v in x["settings"].items() if k not in _PER_RUN},
-             "programme": lambda x: x["programme"], "calibration": lambda x: x.get("calibration"),
-             "stages (T_s or outputs)": lambda x: x["stages"]}
-    return [name for name, f in parts.items() if json.dumps(f(h), sort_keys=True) != json.dumps(f(ref), sort_keys=True)]
+    a, b = _experiment_parts(h), _experiment_parts(ref)
+    return [name for name in a if json.dumps(a[name], sort_keys=True) != json.dumps(b[name], sort_keys=True)]
 
 
 def load_runs_pooled(paths):

@@ -298,8 +298,7 @@ def kovacs_result(final, programme, runner, cal, *, n_boot=100, wall=None, compl
                   records=None) -> KovacsResult:
     a, d, N = runner.alpha, runner.dim, runner.N
     T_s = final["T_s"]
-    z0 = float(theory.zeta0(a, d))
-    tau = np.asarray(final["t"]) * z0 * math.sqrt(T_s) / 2 if T_s > 0 else np.asarray(final["t"])
+    tau = theory.tau_of_t(final["t"], T_s, a, d) if T_s > 0 else np.asarray(final["t"])
     by_count = tau.ndim == 2  # a grid in s: each realisation reached s_k at its own tau
     tau_r = tau
     if by_count:
