@@ -30,6 +30,9 @@ def main():
     p.add_argument("--collisions", type=float, default=2.0, help="timed collisions per particle")
     p.add_argument("--quick", action="store_true")
     a = p.parse_args()
+    import granular_jax
+
+    granular_jax.use_all_cores()  # one CPU device per core (before any JAX computation)
     if a.quick:
         a.particles, a.realisations, a.collisions = 128, 64, 1.0
     r = Runner(alpha=a.alpha, dim=a.dim, particles=a.particles, realisations=a.realisations, seed=0,

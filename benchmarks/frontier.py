@@ -721,6 +721,9 @@ def main(argv=None):
     p.add_argument("--repeat", type=int, default=None,
                    help="time each DSMC point this many times, keep the fastest (default 2; --quick 1)")
     a = p.parse_args(argv)
+    import granular_jax
+
+    granular_jax.use_all_cores()  # one CPU device per core (before any JAX computation)
     sections = [s for s in a.sections.split(",") if s]
     bad = set(sections) - set(SECTIONS)
     if bad:

@@ -54,11 +54,11 @@ def precompile(runner, configs):
     from granular_jax.dsmc import engine, rng
     from granular_jax.dsmc.state import new_ensemble
 
-    R, N, d, dt = runner.R, runner.N, runner.dim, runner.np_dtype
+    R, Rp, N, d, dt = runner.R, runner.Rp, runner.N, runner.dim, runner.np_dtype  # Rp: with the idle padding
     saved = (runner.state, runner.scale, runner.t0, runner.xi2, runner.candidates, runner.T, runner.a2)
-    v = jnp.broadcast_to(jnp.where(jnp.arange(N) % 2 == 0, 1.0, -1.0).astype(dt)[None, :, None], (R, N, d))
-    st = new_ensemble(v, rng.realisation_keys(0, 0, R), jnp.full((R,), 7.0, dt))
-    st = engine.eqx_replace(st, t=jnp.full((R,), 1.0, dt))
+    v = jnp.broadcast_to(jnp.where(jnp.arange(N) % 2 == 0, 1.0, -1.0).astype(dt)[None, :, None], (Rp, N, d))
+    st = new_ensemble(v, rng.realisation_keys(0, 0, Rp), jnp.full((Rp,), 7.0, dt), runner.block)
+    st = engine.eqx_replace(st, t=jnp.full((Rp,), 1.0, dt))
     runner.state = runner._place(st)
     runner.scale, runner.t0, runner.T = np.ones(R), np.zeros(R), np.ones(R)
     for xi2, crossing in configs:
@@ -90,6 +90,9 @@ def main(argv=None):
     p.add_argument("--tiny", action="store_true", help="64 x 64, short programme: seconds on a CPU")
     p.add_argument("--json", default=None, metavar="FILE")
     a = p.parse_args(argv)
+    import granular_jax
+
+    granular_jax.use_all_cores()  # one CPU device per core (before any JAX computation)
     if a.tiny:
         a.particles, a.realisations, a.tau_max, a.outputs, a.relax_tau = 64, 64, 0.6, 7, 0.5
         a.calibration_realisations, a.calibration_tau, a.temperature_change = 64, 1.0, 0.5
@@ -101,10 +104,10 @@ def main(argv=None):
     from granular_jax.dsmc.runner import Runner
     from granular_jax.programme import kovacs_programme
 
-    devices = jax.devices() if a.devices == "all" and len(jax.devices()) > 1 else None
+    devices = jax.devices() if a.devices == "all" else jax.devices()[:1]
     dev0 = jax.devices()[0]
     info = {"backend": jax.default_backend(), "device_kind": dev0.device_kind, "device_count": len(jax.devices()),
-            "sharded_over": len(devices) if devices else 1, "jax": jax.__version__}
+            "sharded_over": len(devices), "jax": jax.__version__}
     prog = kovacs_programme("cooling", 0.0, temperature_change=a.temperature_change, tau_max=a.tau_max,
                             n_outputs=a.outputs, relax_tau=a.relax_tau)
 
@@ -159,7 +162,7 @@ def main(argv=None):
         "tau": res.tau.tolist(), "beta_minus_1": res.beta_minus_1.tolist(),
         "beta_minus_1_err": res.beta_minus_1_err.tolist(),
         "majorant_violations": r.majorant_violations(),
-        "peak_memory_bytes": _peak(devices or [dev0]),
+        "peak_memory_bytes": _peak(devices),
     }
     print(f"Fig. 3(b): alpha={a.alpha}, {a.realisations} x {a.particles} disks, F={a.temperature_change}, "
           f"{info['backend']} ({info['device_kind']}) x {info['sharded_over']}")

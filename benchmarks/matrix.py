@@ -8,7 +8,7 @@
 Every row is one call of `granular_jax.dsmc.bench.bench` (the engine as `steady` runs it: heated steady state
 at xi = 1 from a Maxwellian at T_s of (1.11), outputs every 0.25 tau, syncs included in the timing), timed
 after compilation. Reference point: d = 2, alpha = 0.3, N = 1024, R = 1000 realisations, float32, lazy noise.
-The default lines change one knob at a time from it: d = 3; N = 256, 4096, 16384; R = 10, 100, 10^4;
+The default lines change one knob at a time from it: d = 3; N = 256, 4096, 10^4, 16384; R = 100, 10^4;
 float64; the paper's kicks.
 
 Work per row: the timed part is sized to about `--work` accepted collisions (default 4e6), i.e.
@@ -38,8 +38,8 @@ import time
 REFERENCE = {"dim": 2, "alpha": 0.3, "particles": 1024, "realisations": 1000, "dtype": "float32", "scheme": "lazy"}
 LINES = {  # one knob at a time around REFERENCE
     "d": ("dim", [3]),
-    "N": ("particles", [256, 4096, 16384]),
-    "R": ("realisations", [10, 100, 10000]),
+    "N": ("particles", [256, 4096, 10000, 16384]),
+    "R": ("realisations", [100, 10000]),
     "dtype": ("dtype", ["float64"]),
     "scheme": ("scheme", ["kicks"]),
 }
@@ -59,7 +59,7 @@ FULL_AXES = {
     "scheme": ["lazy", "kicks"],
 }
 COLUMNS = ["line", "d", "N", "R", "dtype", "scheme", "coll/particle", "candidates/s", "accepted/s", "acceptance",
-           "accepted/CPU-s", "timed wall s", "compile s", "load", "B/particle", "max N x R"]
+           "accepted/CPU-s", "timed wall s", "sync %", "compile s", "load", "B/particle", "max N x R"]
 
 
 def plan(mode="default"):
@@ -95,7 +95,8 @@ def run_row(label, s, *, work, memory_bytes, seed=0):
         "scheme": s["scheme"], "alpha": s["alpha"], "coll/particle": timed, "warmup coll/particle": relax,
         "candidates/s": b["candidates_per_s"], "accepted/s": b["collisions_per_s"], "acceptance": b["acceptance"],
         "accepted/CPU-s": b["collisions_per_cpu_s"], "timed wall s": b["seconds"], "cpu s": b["cpu_seconds"],
-        "compile s": b["compile_seconds"], "load": load, "B/particle": bpp,
+        "compile s": b["compile_seconds"], "load": load, "B/particle": bpp, "sync %": 100 * b["sync_share"],
+        "K": b["candidates_per_step"], "group_size": b["group_size"], "devices": len(b["devices"]),
         "max N x R": int(memory_bytes // bpp), "state_bytes": b["state_bytes"],
         "peak_memory_bytes": b["peak_memory_bytes"], "a2": b["a2"], "a2_err": b["a2_err"],
         "majorant_violations": b["majorant_violations"],
@@ -106,7 +107,7 @@ def _fmt(row, col):
     x = row[col]
     if col in ("candidates/s", "accepted/s", "accepted/CPU-s", "max N x R"):
         return f"{x:.2e}" if x is not None else "-"
-    if col in ("timed wall s", "compile s", "load", "coll/particle"):
+    if col in ("timed wall s", "compile s", "load", "coll/particle", "sync %"):
         return f"{x:.2f}"
     if col in ("acceptance", "B/particle"):
         return f"{x:.3f}" if col == "acceptance" else f"{x:.2f}"
@@ -130,6 +131,9 @@ def main(argv=None):
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--json", default=None, metavar="FILE", help="write the settings and rows as JSON")
     a = p.parse_args(argv)
+    import granular_jax
+
+    granular_jax.use_all_cores()  # one CPU device per core (before any JAX computation)
     mode = "quick" if a.quick else "full" if a.full else "default"
     work = a.work if a.work is not None else (2e4 if a.quick else 4e6)
     todo = plan(mode)

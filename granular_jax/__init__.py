@@ -13,6 +13,7 @@ import jax as _jax
 _jax.config.update("jax_enable_x64", True)
 
 from . import theory as theory  # noqa: E402
+from .cores import use_all_cores as use_all_cores  # noqa: E402
 from .programme import (
     Drive as Drive,
     Duration as Duration,

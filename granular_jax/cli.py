@@ -419,6 +419,9 @@ def _default_window(args):
 def main(argv=None):
     parser = build_parser()
     args = parser.parse_args(argv)
+    from .cores import use_all_cores
+
+    use_all_cores()  # one CPU device per core, before JAX starts (granular_jax.cores)
     from .programme import ProgrammeError
 
     import equinox as eqx

@@ -78,6 +78,9 @@ def main(argv=None):
     p.add_argument("--quick", action="store_true", help="tiny sizes (seconds)")
     p.add_argument("--progress", action="store_true")
     a = p.parse_args(argv)
+    import granular_jax
+
+    granular_jax.use_all_cores()  # one CPU device per core (before any JAX computation)
     cal_kw = {}
     if a.quick:
         a.particles, a.realisations, a.outputs = 64, 64, 21

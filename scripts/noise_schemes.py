@@ -35,6 +35,9 @@ def main(argv=None):
     p.add_argument("--json", default=None, help="also write the rows to this file")
     p.add_argument("--quick", action="store_true")
     a = p.parse_args(argv)
+    import granular_jax
+
+    granular_jax.use_all_cores()  # one CPU device per core (before any JAX computation)
     if a.quick:
         a.particles, a.realisations, a.tau, a.kick_every = 64, 8, 2.0, [1, 8]
     kw = dict(alpha=a.alpha, dim=a.dim, particles=a.particles, realisations=a.realisations, seed=a.seed, tau=a.tau,

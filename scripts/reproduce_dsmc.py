@@ -300,6 +300,9 @@ def main(argv=None):
     ap.add_argument("--from-runs", nargs="+", default=None, metavar="NPZ",
                     help="rebuild the figures and tables from runs saved earlier (no new simulation)")
     args = ap.parse_args(argv)
+    import granular_jax
+
+    granular_jax.use_all_cores()  # one CPU device per core (before any JAX computation)
     if args.quick:
         args.particles, args.realisations, args.outputs, args.tau_max = 64, 64, 16, 1.0
     os.makedirs(args.outdir, exist_ok=True)

@@ -40,16 +40,19 @@ def _programme():
     )
 
 
-def _run(devices, scheme="lazy", chunk=20000):
-    r = Runner(alpha=0.3, dim=2, particles=32, realisations=6, seed=3, chunk=chunk, progress=False, scheme=scheme,
-               devices=devices)
+ONE = jax.devices()[:1]
+
+
+def _run(devices, scheme="lazy", chunk=20000, realisations=6, group_size=None):
+    r = Runner(alpha=0.3, dim=2, particles=32, realisations=realisations, seed=3, chunk=chunk, progress=False,
+               scheme=scheme, devices=devices, group_size=group_size)
     recs = execute(_programme(), r, CAL["c"])
     return r, recs
 
 
 @pytest.mark.parametrize("scheme", ["lazy", "kicks"])  # the sharded loop wraps the whole step: checked for both
 def test_two_devices_bit_identical_per_realisation(scheme):
-    r1, rec1 = _run(None, scheme)
+    r1, rec1 = _run(ONE, scheme)
     r2, rec2 = _run(jax.devices()[:2], scheme, chunk=37)  # a different chunk too: still a pure pause
     assert r2.mesh is not None and len(r2.state.vs.sharding.device_set) == 2
     for a, b in zip(rec1, rec2):
@@ -69,13 +72,39 @@ def test_run_programme_means_equal_and_bad_split_refused():
     np.testing.assert_allclose(b.beta_minus_1, a.beta_minus_1, rtol=0, atol=1e-12)
     np.testing.assert_allclose(b.a2, a.a2, rtol=0, atol=1e-12)
     np.testing.assert_allclose(b.T, a.T, rtol=1e-12)
-    with pytest.raises(ValueError, match="multiple of the number of devices"):
-        Runner(alpha=0.3, dim=2, particles=8, realisations=3, devices=jax.devices()[:2])
+    a_one = run_programme(p, devices=ONE, **kw)
+    np.testing.assert_array_equal(a.beta_minus_1, a_one.beta_minus_1)  # the default (all devices) = one device
+
+
+def test_default_devices_are_all_local_devices():
+    r = Runner(alpha=0.3, dim=2, particles=8, realisations=3)
+    assert r.devices == jax.local_devices() and r.mesh is not None
+
+
+@pytest.mark.parametrize("realisations,group_size", [(5, None), (5, 2), (6, 1), (7, 3)])
+def test_any_realisation_count_and_group_size_bit_identical(realisations, group_size):
+    # 5 or 7 realisations on 2 devices, in groups of 1-3: the idle padding never changes a trajectory, and the
+    # first realisations are those of a 6-realisation run on one device (a stream depends on (seed, r) only)
+    ref, rec_ref = _run(ONE, realisations=6, group_size=6)
+    r, rec = _run(jax.devices()[:2], realisations=realisations, group_size=group_size, chunk=41)
+    assert r.Rp % (2 * r.groups) == 0 and r.Rp >= realisations
+    m = min(realisations, 6)
+    for a, b in zip(rec_ref, rec):
+        assert b["T"].shape[0] == realisations
+        for k in ("T", "a2", "s", "gs2"):
+            np.testing.assert_array_equal(a[k][:m], b[k][:m])
+    np.testing.assert_array_equal(ref.velocities()[:m], r.velocities()[:m])
+    assert r.velocities().shape[0] == realisations
+
+
+def test_bad_group_size_refused():
+    with pytest.raises(ValueError, match="group-size must be an integer >= 1"):
+        Runner(alpha=0.3, dim=2, particles=8, realisations=3, group_size=0)
 
 
 def test_blocks_with_first_realisation_concatenate_to_the_whole_run():
     # the multi-host route without jax.distributed (docs/performance.md): host k runs a block of realisations
-    r_all, rec_all = _run(None)
+    r_all, rec_all = _run(ONE)
     blocks = []
     for first in (0, 3):
         r = Runner(alpha=0.3, dim=2, particles=32, realisations=3, seed=3, progress=False, first_realisation=first)

@@ -8,7 +8,8 @@ compilation:
    (`compile_seconds`, wall time; near 0 when this process, or JAX's persistent compilation cache,
    already holds them for these shapes and settings);
 2. warm-up: `relax_collisions` collisions per particle (majorant adaptation, relaxation of a2);
-3. timed: `collisions` collisions per particle with outputs every `dtau` (the syncs are included).
+3. timed: `collisions` collisions per particle with outputs every `dtau` (the syncs are included;
+   `sync_seconds` is their part, `sync_share` its fraction of the timed wall).
 
 Counts come from the engine's own per-realisation counters (`n_cand`, `n_acc`), so idle realisations
 waiting for the others at an output are not counted as candidates. `a2`, `a2_err` are the
@@ -60,17 +61,19 @@ def _peak_memory(devices):
 
 
 def _counts(r):
-    s = r.state
-    return int(np.sum(np.asarray(s.n_cand, np.int64))), int(np.sum(np.asarray(s.n_acc, np.int64)))
+    return r.counts()
 
 
 def bench(*, alpha=0.3, dim=2, particles=1024, realisations=1000, dtype="float32", seed=0, scheme="lazy",
-          collisions=4.0, relax_collisions=4.0, dtau=0.25, chunk=20000, devices=None) -> dict:
+          collisions=4.0, relax_collisions=4.0, dtau=0.25, chunk=20000, devices=None, group_size=None,
+          candidates_per_step=None) -> dict:
     """Candidates and accepted collisions per wall-clock second of the engine in the heated steady state.
 
     `collisions`, `relax_collisions`: timed and warm-up lengths in collisions per particle (at the
     theoretical collision frequency of T_s); `dtau`: output interval in tau (1.18), as `steady`.
-    `devices`: passed to `Runner` (None: one device). Returns a dict (see the module docstring).
+    `devices`, `group_size`, `candidates_per_step`: passed to `Runner` (None: every local device, groups
+    sized to the cache, K from N).
+    Returns a dict (see the module docstring).
     """
     alpha = check_settings(alpha=alpha, dim=dim, particles=particles, realisations=realisations, dtype=dtype,
                            scheme=scheme)
@@ -89,7 +92,8 @@ def bench(*, alpha=0.3, dim=2, particles=1024, realisations=1000, dtype="float32
 
     t_build = time.perf_counter()
     r = Runner(alpha=alpha, dim=dim, particles=particles, realisations=realisations, seed=seed, dtype=dtype,
-               scheme=scheme, chunk=chunk, progress=False, devices=devices)
+               scheme=scheme, chunk=chunk, progress=False, devices=devices, group_size=group_size,
+               candidates_per_step=candidates_per_step)
     r.init_velocities("maxwellian", T=Ts)
     r.set_drive(1.0)
     r.start_stage()
@@ -113,10 +117,13 @@ def bench(*, alpha=0.3, dim=2, particles=1024, realisations=1000, dtype="float32
     c0, a0 = _counts(r)
     a2s, Tsamp = [], []
     w0, p0 = time.perf_counter(), time.process_time()
+    sync_seconds = 0.0
     for m in range(1, n_out + 1):
         t = t_start + m * dt_out
-        r.run_until(t)
-        o = r.sync(t)
+        r.run_until(t)  # returns once the loop has stopped (it reads the loop's "more" flag)
+        s0 = time.perf_counter()
+        o = r.sync(t)  # returns host arrays: the synchronisation has finished
+        sync_seconds += time.perf_counter() - s0
         a2s.append(o["a2"])
         Tsamp.append(o["T"])
     np.asarray(r.state.t)
@@ -134,6 +141,8 @@ def bench(*, alpha=0.3, dim=2, particles=1024, realisations=1000, dtype="float32
         "candidates_per_s": cand / seconds,
         "collisions_per_s": acc / seconds,
         "seconds": seconds,
+        "sync_seconds": sync_seconds,  # flush, centring, moments, renormalisation at the outputs
+        "sync_share": sync_seconds / seconds if seconds > 0 else None,
         "compile_seconds": compile_seconds,
         "peak_memory_bytes": peak,
         "peak_memory_kind": peak_kind,
@@ -155,6 +164,9 @@ def bench(*, alpha=0.3, dim=2, particles=1024, realisations=1000, dtype="float32
         "scheme": scheme, "timed_collisions_per_particle": collisions, "relax_collisions_per_particle":
             relax_collisions, "dtau": dtau, "outputs": n_out,
         "devices": [str(d) for d in r.devices],
+        "group_size": r.group_size,
+        "groups_per_device": r.groups,
+        "candidates_per_step": r.block,
         "backend": jax.default_backend(),
     }
 
@@ -165,8 +177,11 @@ def _text(d):
         f"realisations={d['realisations']}, {d['dtype']}, {d['scheme']} noise, {d['backend']}",
         f"  candidates/s        {d['candidates_per_s']:.3e}",
         f"  collisions/s        {d['collisions_per_s']:.3e}   (acceptance {d['acceptance']:.3f})",
-        f"  timed wall          {d['seconds']:.3f} s   (CPU {d['cpu_seconds']:.3f} s)",
+        f"  timed wall          {d['seconds']:.3f} s   (CPU {d['cpu_seconds']:.3f} s; "
+        f"synchronisations {100 * d['sync_share']:.1f}% of it)",
         f"  compile             {d['compile_seconds']:.3f} s",
+        f"  devices             {len(d['devices'])} ({', '.join(d['devices'])}), groups of {d['group_size']} "
+        f"realisations ({d['groups_per_device']} per device), K = {d['candidates_per_step']} candidates per step",
         f"  peak memory         {(d['peak_memory_bytes'] or 0) / 2**20:.1f} MiB ({d['peak_memory_kind']}); "
         f"state {d['state_bytes'] / 2**20:.1f} MiB",
     ]
@@ -179,7 +194,8 @@ def _run(args):
     devices = None if ndev is None else jax.devices()[:ndev]
     d = bench(alpha=args.alpha, dim=args.dim, particles=args.particles, realisations=args.realisations,
               dtype=args.dtype, seed=args.seed, scheme=args.scheme, collisions=args.collisions,
-              relax_collisions=args.relax_collisions, devices=devices)
+              relax_collisions=args.relax_collisions, devices=devices, group_size=args.group_size,
+              candidates_per_step=args.candidates_per_step)
     return to_json_value(d)
 
 
@@ -197,7 +213,12 @@ def register(subparsers):
     p.add_argument("--relax-collisions", type=float, default=4.0,
                    help="warm-up collisions per particle before timing (default 4)")
     p.add_argument("--devices", type=int, default=None,
-                   help="shard the realisations over the first D devices (default: one device)")
+                   help="shard the realisations over the first D devices (default: all of them; on a CPU one "
+                        "per core)")
+    p.add_argument("--group-size", type=int, default=None,
+                   help="realisations stepped together on one device (default: sized to the L2 cache on a CPU)")
+    p.add_argument("--candidates-per-step", type=int, default=None, metavar="K",
+                   help="candidates per realisation per loop iteration (default from N)")
     p.add_argument("--json", action="store_true", help="print JSON")
     p.set_defaults(func=_run, text=_text)
     return subparsers

@@ -25,11 +25,28 @@ import numpy as np
 from .. import theory
 from .runner import Runner
 
-__all__ = ["calibrate", "CALIBRATION_SEED", "DEFAULTS"]
+__all__ = ["calibrate", "CALIBRATION_SEED", "DEFAULTS", "realisations_for_run"]
 
 CALIBRATION_SEED = 20140917
 DEFAULTS = {"realisations": 256, "tau": 50.0, "relax_tau": 5.0, "dtau": 0.25}
 _MEMORY: dict[str, dict] = {}
+
+# Sizing the calibration from the run it serves (issue 11). c_err enters every beta - 1 as c_err/(2c).
+# The run's own error of beta - 1 is about 0.5 sqrt(v/(N M)) (v = N Var(T_r)/T^2, NOTES.md); the
+# calibration's, time-averaged over tau_cal, about 0.5 sqrt(v KAPPA/(N R_cal tau_cal)), KAPPA the
+# integrated autocorrelation time of T_r (x 2) in tau: measured 0.6 (N = 1024, alpha = 0.3: c_err/(2c) =
+# 1.2e-4 at 256 x 50 tau). v and N cancel: c_err/(2c) <= RATIO x the run's error needs
+# R_cal tau_cal >= KAPPA M / RATIO^2.
+KAPPA = 0.6
+RATIO = 0.35  # under the issue's 0.4: right after t_w the run's error is below the steady-state estimate
+
+
+def realisations_for_run(realisations: int, tau: float | None = None) -> int:
+    """Calibration realisations for a run of `realisations`: at least `DEFAULTS["realisations"]`, and
+    enough that c_err/(2c) stays under `RATIO` x the run's statistical error of beta - 1 (a multiple of 64)."""
+    tau = DEFAULTS["tau"] if tau is None else float(tau)
+    need = KAPPA * int(realisations) / (RATIO**2 * tau)
+    return max(DEFAULTS["realisations"], 64 * int(-(-need // 64)))
 
 
 def _cache_file():
@@ -100,7 +117,7 @@ def calibrate(*, alpha, dim, particles, scheme="lazy", dtype="float32", realisat
         if v is not None:
             p[k] = v
     settings = dict(alpha=alpha, dim=int(dim), particles=int(particles), scheme=scheme, dtype=dtype,
-                    seed=CALIBRATION_SEED, version=3, **p)  # 3: integer clock, kicks flushed at syncs
+                    seed=CALIBRATION_SEED, version=4, **p)  # 4: padded groups, majorant follows T in crossing stages (3: integer clock)
     if scheme == "kicks" and kick_every is not None:  # a non-default N_c moves c by ~(N_c+1)(1-alpha^2)/(dN)
         settings["kick_every"] = int(kick_every)
     key = _key(**settings)

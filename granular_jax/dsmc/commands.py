@@ -43,10 +43,17 @@ def add_dsmc_options(parser, *, defaults=None):
                    help="noise scheme: lazy (exact, default) or kicks (the paper's)")
     g.add_argument("--out", default=None, metavar="FILE", help="save the run (.npz with a JSON header)")
     g.add_argument("--calibration-realisations", type=int, default=None,
-                   help="realisations of the calibration run of c and a2_s (default 256)")
+                   help="realisations of the calibration run of c and a2_s (default: sized from --realisations, "
+                        "at least 256, so that its error is under ~1/3 of the run's)")
     g.add_argument("--calibration-tau", type=float, default=None,
                    help="sampling length (tau) of the calibration run (default 50)")
     g.add_argument("--chunk", type=int, default=20000, help="loop iterations between progress updates")
+    g.add_argument("--group-size", type=_positive_int("--group-size"), default=None,
+                   help="realisations stepped together on one device (default: sized to the CPU's L2 cache; "
+                        "all of them on a GPU)")
+    g.add_argument("--candidates-per-step", type=_positive_int("--candidates-per-step"), default=None,
+                   metavar="K", help="candidates per realisation per loop iteration, the exact block scheme "
+                                     "(default 8 at N >= 512, 4 at N >= 64, 2 at N >= 16, else 1; docs/performance.md)")
     g.add_argument("--progress", action=argparse.BooleanOptionalAction, default=None,
                    help="tqdm progress bar (default: when stderr is a terminal)")
     return parser
@@ -64,7 +71,8 @@ def kovacs_from_args(programme, args):
                          realisations=args.realisations, key_seed=args.seed, dtype=args.dtype, scheme=args.scheme,
                          calibration_realisations=args.calibration_realisations,
                          calibration_tau=args.calibration_tau, chunk=args.chunk, progress=args.progress,
-                         out=args.out)
+                         out=args.out, group_size=args.group_size,
+                         candidates_per_step=args.candidates_per_step)
 
 
 def _steady(args):

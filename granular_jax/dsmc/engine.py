@@ -6,7 +6,12 @@ loop is written over the batch with an explicit `active` mask rather than as a
 vmapped `while_loop`, whose batching rule would `select` the whole (R, N, d)
 velocity array every iteration; only the two touched rows are written.
 
-Majorant: a candidate with |g| > g_max is detected, g_max is raised to
+Majorant: in a crossing stage (free cooling or heating to a temperature, with no synchronisation
+inside) g_max follows the realisation's own tracked T, rescaled by sqrt(T / T_adapt) whenever sqrt(T)
+has moved by 10% since the last adaptation (count `n_adapt`); the clock restarts at that candidate as
+for a raise. Elsewhere a synchronisation (every output) keeps g_max relative to sqrt(T).
+
+A candidate with |g| > g_max is detected, g_max is raised to
 1.1 |g| *before* the candidate's acceptance test and time increment (accepted
 with probability |g|/g_max, time advanced by 2/(N beta1 g_max) from then on):
 nothing is clipped, and the count of such events is kept in `n_viol`. Not
@@ -31,6 +36,7 @@ __all__ = ["advance", "synchronise", "sharded", "TRACE_COUNT"]
 TRACE_COUNT = {"advance": 0, "synchronise": 0}
 
 _RAISE = 1.1
+_ADAPT_BAND = 0.9  # crossing stages: g_max rescaled with sqrt(T) once sqrt(T) has moved by 10%
 
 
 def n_words(d: int) -> int:
@@ -38,116 +44,179 @@ def n_words(d: int) -> int:
     return 2 + 3 * d
 
 
+def block_words(key, counter, K: int, d: int):
+    """(R, K, n_words) words of candidates counter, ..., counter + K - 1 (one stream for every K)."""
+    c = counter.astype(jnp.uint32)[:, None] + jnp.arange(K, dtype=jnp.uint32)
+    return rng.words(key[:, None, :], c, jnp.arange(n_words(d), dtype=jnp.uint32))
+
+
 def _step(cfg: Config, state: Ensemble, alpha, xi2, target, T_cross, n_stop):
+    """One loop iteration: a block of up to K = cfg.block candidates of each realisation's one-pair process.
+
+    The block's K candidates are the next K of the realisation's stream (words made at the end of the
+    previous iteration). Disjoint pairs commute, so the longest prefix in which no particle repeats is
+    processed together; the prefix is also cut right after any candidate that changes the rule for the
+    next ones (a majorant raise or adaptation, a kick, a crossing, a count stop) and before the first
+    candidate past `target`. The counter then advances by the prefix length L: the sequence of
+    candidates, their times and their outcomes are those of K = 1.
+    """
     R, N, d1 = state.vs.shape
+    K = state.w.shape[1]
     d = d1 - 1
     dt = state.vs.dtype.type
     ar = jnp.arange(R)
-    active = (~state.done) & (state.t <= target)
-
-    # This candidate's random words were made at the end of the previous iteration and carried:
-    # computed here, XLA would duplicate the hash into every fusion that reads a word.
-    w = state.w
-    i = rng.mulhi(w[:, 0], N).astype(jnp.int32)
-    j = rng.mulhi(w[:, 1], N - 1).astype(jnp.int32)
+    kk = jnp.arange(K)
+    w = state.w  # (R, K, n_words)
+    i = rng.mulhi(w[..., 0], N).astype(jnp.int32)
+    j = rng.mulhi(w[..., 1], N - 1).astype(jnp.int32)
     j = j + (j >= i)
-    ij = jnp.stack([i, j], axis=1)  # (R, 2)
-    # one gather of velocity and noise level together (same cache line)
-    rows = state.vs.at[ar[:, None], ij].get(mode="promise_in_bounds", unique_indices=True)  # (R, 2, d + 1)
+    ij = jnp.stack([i, j], axis=-1)  # (R, K, 2)
+
+    # candidate k's time, as the one-pair clock has it: t_ref + (k_cand + k) dt(g_max)
+    step = dt(2.0 / (N * beta1(d))) / state.g_max
+    t_k = state.t_ref[:, None] + (state.k_cand[:, None] + kk).astype(dt) * step[:, None]  # (R, K)
+    base = (~state.done)[:, None] & (t_k <= target[:, None])
+    if K > 1:  # a particle already in an earlier pair of the block ends the prefix before it
+        same = (ij[:, :, None, :, None] == ij[:, None, :, None, :]).any(axis=(-1, -2))  # (R, K, K)
+        conflict = jnp.any(same & (kk[None, :] < kk[:, None]), axis=-1)
+        base = base & (jnp.cumsum(conflict, axis=1, dtype=jnp.int32) == 0)
+
+    rows = state.vs.at[ar[:, None, None], ij].get(mode="promise_in_bounds")  # (R, K, 2, d + 1)
     vij_old = rows[..., :d]
     s_old = rows[..., d]
     vij = vij_old
-
     if cfg.noise:
-        level = thermostat.level_at(state, xi2, state.t, cfg.scheme)
-        amp = jnp.sqrt(jnp.maximum(level[:, None] - s_old, 0))
-        z0, z1 = rng.normal_pairs(w[:, 2 : 2 + d], w[:, 2 + d : 2 + 2 * d], dt)  # (R, d) each
-        vij = vij + amp[..., None] * jnp.stack([z0, z1], axis=1)
+        level = thermostat.level_at(_per_candidate(state), xi2[:, None], t_k, cfg.scheme)  # (R, K) or (R, 1)
+        level = jnp.broadcast_to(level, (R, K))
+        amp = jnp.sqrt(jnp.maximum(level[..., None] - s_old, 0))
+        z0, z1 = rng.normal_pairs(w[..., 2 : 2 + d], w[..., 2 + d : 2 + 2 * d], dt)  # (R, K, d) each
+        vij = vij + amp[..., None] * jnp.stack([z0, z1], axis=-2)
 
-    vi, vj = vij[:, 0], vij[:, 1]
+    vi, vj = vij[..., 0, :], vij[..., 1, :]
     g = vi - vj
-    gn = jnp.sqrt(jnp.sum(g * g, axis=-1))
-    viol = gn > state.g_max
-    g_max = jnp.where(viol, dt(_RAISE) * gn, state.g_max)
+    gn = jnp.sqrt(jnp.sum(g * g, axis=-1))  # (R, K)
+    viol = gn > state.g_max[:, None]
+    g_max_k = jnp.where(viol, dt(_RAISE) * gn, state.g_max[:, None])
     safe = jnp.where(gn > 0, gn, dt(1))
-    ghat = g / safe[:, None]
+    ghat = g / safe[..., None]
     o = 2 + 2 * d
-    u_sig = rng.uniform(w[:, o : o + d - 1], dt)  # (R, d - 1)
-    sig_hat, cos_t = jax.vmap(impact_direction)(ghat, u_sig)
-    u_acc = rng.uniform(w[:, o + d - 1], dt)
-    acc = active & (u_acc * g_max < gn)
-    vi_new, vj_new = jax.vmap(collide, in_axes=(0, 0, 0, None))(vi, vj, sig_hat, alpha)
-    vi_new = jnp.where(acc[:, None], vi_new, vi)
-    vj_new = jnp.where(acc[:, None], vj_new, vj)
-    new_pair = jnp.stack([vi_new, vj_new], axis=1)
-    new_pair = jnp.where(active[:, None, None], new_pair, vij_old)
-    if cfg.noise:
-        new_s = jnp.where(active[:, None], jnp.broadcast_to(level[:, None], (R, 2)), s_old)
-    else:
-        new_s = s_old
-    new_rows = jnp.concatenate([new_pair, new_s[..., None]], axis=-1)
-    vs = state.vs.at[ar[:, None], ij].set(new_rows, unique_indices=True, mode="promise_in_bounds")
+    u_sig = rng.uniform(w[..., o : o + d - 1], dt)  # (R, K, d - 1)
+    flat = lambda x: x.reshape((R * K,) + x.shape[2:])  # noqa: E731
+    sig_hat, cos_t = jax.vmap(impact_direction)(flat(ghat), flat(u_sig))
+    cos_t = cos_t.reshape(R, K)
+    u_acc = rng.uniform(w[..., o + d - 1], dt)
+    acc_raw = u_acc * g_max_k < gn  # before the prefix cut
+    vi_new, vj_new = jax.vmap(collide, in_axes=(0, 0, 0, None))(flat(vi), flat(vj), sig_hat, alpha)
+    vi_new, vj_new = vi_new.reshape(R, K, d), vj_new.reshape(R, K, d)
+    vi_new = jnp.where(acc_raw[..., None], vi_new, vi)
+    vj_new = jnp.where(acc_raw[..., None], vj_new, vj)
+    new_pair = jnp.stack([vi_new, vj_new], axis=-2)  # (R, K, 2, d)
+    new_s = jnp.broadcast_to(level[..., None], (R, K, 2)) if cfg.noise else s_old
 
-    changes = {}
-    gsig = gn * cos_t
-    t_c = state.t
-    n_acc = state.n_acc + acc
-    counter = state.counter + active.astype(jnp.uint32)
-    # Clock: t = t_ref + k dt(g_max), k counted in integers since the last sync or majorant change (a
-    # float32 running sum t += dt drifts systematically: ~1e-3 relative after 3e5 candidates).
-    raised = active & viol
-    t_ref = jnp.where(raised, t_c, state.t_ref)
-    k_cand = jnp.where(active, jnp.where(raised, 1, state.k_cand + 1), state.k_cand)
-    t_next = t_ref + k_cand.astype(dt) * (dt(2.0 / (N * beta1(d))) / g_max)
-    changes.update(
-        vs=vs,
-        w=rng.words(state.key, counter, jnp.arange(n_words(d), dtype=jnp.uint32)),
-        t=jnp.where(active, t_next, state.t),
-        t_ref=t_ref,
-        k_cand=k_cand,
-        g_max=jnp.where(active, g_max, state.g_max),
-        counter=counter,
-        n_acc=n_acc,
-        n_cand=state.n_cand + active,
-        n_viol=state.n_viol + (active & viol),
-        gs2=state.gs2 + jnp.where(acc, gsig * gsig, dt(0)),
-    )
-
+    # Events after which the next candidate follows another rule: the block ends right after the first.
+    event = viol
+    n_acc_k = state.n_acc[:, None] + jnp.cumsum(acc_raw, axis=1, dtype=jnp.int32)
     if cfg.noise and cfg.scheme == "kicks":
-        since = state.since_kick + acc
-        kick = acc & (since >= cfg.kick_every)
-        changes["sig_base"] = jnp.where(kick, state.sig_base + xi2 * (t_c - state.t_base), state.sig_base)
-        changes["t_base"] = jnp.where(kick, t_c, state.t_base)
-        changes["since_kick"] = jnp.where(kick, 0, since)
-
-    if cfg.crossing:
-        dkin = jnp.sum(new_pair**2 - vij_old**2, axis=(1, 2))
-        kin = state.kin + dkin
-        mom = state.mom + jnp.sum(new_pair - vij_old, axis=1)
-        changes["kin"] = kin
-        changes["mom"] = mom
-        if cfg.noise:
-            sig_sum = state.sig_sum + jnp.sum(new_s - s_old, axis=1)
-            changes["sig_sum"] = sig_sum
-            lev_after = thermostat.level_at(
-                eqx_replace(state, **{k: changes[k] for k in ("sig_base", "t_base") if k in changes}), xi2, t_c, cfg.scheme
-            )
-            pending = N * lev_after - sig_sum
-        else:
-            pending = dt(0)
-        T_est = (kin - jnp.sum(mom * mom, axis=-1) / N + d * (1 - 1 / N) * pending) / (d * N)
-        crossed = active & ((T_est < T_cross) if cfg.crossing < 0 else (T_est > T_cross))
-        changes["done"] = state.done | crossed
-        changes["t_stop"] = jnp.where(crossed, t_c, state.t_stop)
-
+        since_k = state.since_kick[:, None] + jnp.cumsum(acc_raw, axis=1, dtype=jnp.int32)
+        kick = acc_raw & (since_k >= cfg.kick_every)
+        event = event | kick
     if cfg.count_stop:
         # an output on the grid of collisions per particle: stop right after the accepted collision that
         # brings the stage's count to n_stop, at that collision's time (the sync brings the noise there)
-        reached = acc & (n_acc >= n_stop)
-        changes["done"] = changes.get("done", state.done) | reached
-        changes["t_stop"] = jnp.where(reached, t_c, changes.get("t_stop", state.t_stop))
+        reached = acc_raw & (n_acc_k >= n_stop[:, None])
+        event = event | reached
+    if cfg.crossing:
+        kin_k = state.kin[:, None] + jnp.cumsum(jnp.sum(new_pair**2 - vij_old**2, axis=(-1, -2)), axis=1)
+        mom_k = state.mom[:, None] + jnp.cumsum(jnp.sum(new_pair - vij_old, axis=-2), axis=1)
+        if cfg.noise:
+            sig_k = state.sig_sum[:, None] + jnp.cumsum(jnp.sum(new_s - s_old, axis=-1), axis=1)
+            if cfg.scheme == "kicks":  # a kick at k raises the level owed to every particle from then on
+                lev_after = jnp.where(kick, state.sig_base[:, None] + xi2[:, None] * (t_k - state.t_base[:, None]),
+                                      state.sig_base[:, None])
+            else:
+                lev_after = level
+            pending = N * lev_after - sig_k
+        else:
+            pending = dt(0)
+        T_est = (kin_k - jnp.sum(mom_k * mom_k, axis=-1) / N + d * (1 - 1 / N) * pending) / (d * N)
+        crossed = (T_est < T_cross[:, None]) if cfg.crossing < 0 else (T_est > T_cross[:, None])
+        event = event | crossed
+        if cfg.adapt_majorant:
+            # Majorant re-adapted to the realisation's own T (a crossing stage has no synchronisation to do
+            # it): kept proportional to sqrt(T) within 10% in speed, so free cooling keeps its acceptance.
+            Ta = state.T_adapt[:, None]
+            adapt = (T_est < _ADAPT_BAND**2 * Ta) | (T_est > Ta / _ADAPT_BAND**2)
+            g_max_k = jnp.where(adapt, g_max_k * jnp.sqrt(jnp.maximum(T_est, 0) / Ta), g_max_k)
+            event = event | adapt
 
+    valid = base & (jnp.cumsum(event, axis=1, dtype=jnp.int32) - event == 0)  # a prefix: (R, K)
+    L = jnp.sum(valid, axis=1, dtype=jnp.int32)
+    last = jnp.maximum(L - 1, 0)
+    any_ = L > 0
+    at_last = lambda x: jnp.take_along_axis(x, last[:, None], axis=1)[:, 0]  # noqa: E731
+    acc = valid & acc_raw
+
+    # write the prefix's pairs back; the rest go out of bounds (distinct indices) and are dropped
+    oob = N + 2 * kk[None, :, None] + jnp.arange(2)[None, None, :]
+    idx = jnp.where(valid[..., None], ij, oob)
+    new_rows = jnp.concatenate([new_pair, new_s[..., None]], axis=-1)
+    vs = state.vs.at[ar[:, None, None], idx].set(new_rows, mode="drop", unique_indices=True)
+
+    gsig = gn * cos_t
+    gsig2 = gsig * gsig
+    counter = state.counter + L.astype(jnp.uint32)
+    changed = any_ & at_last(viol)
+    if cfg.crossing and cfg.adapt_majorant:
+        adapt_last = any_ & at_last(adapt)
+        changed = changed | adapt_last
+    g_max = jnp.where(changed, at_last(g_max_k), state.g_max)
+    t_last = at_last(t_k)
+    # Clock: t = t_ref + k dt(g_max), k counted in integers since the last sync or majorant change (a
+    # float32 running sum t += dt drifts systematically: ~1e-3 relative after 3e5 candidates). A change
+    # of the majorant at a candidate (time t_last) restarts the count there with the new step.
+    t_ref = jnp.where(changed, t_last, state.t_ref)
+    k_cand = jnp.where(changed, 1, state.k_cand + L)
+    t_next = t_ref + k_cand.astype(dt) * (dt(2.0 / (N * beta1(d))) / g_max)
+    changes = dict(
+        vs=vs,
+        w=block_words(state.key, counter, K, d),
+        t=jnp.where(any_, t_next, state.t),
+        t_ref=t_ref,
+        k_cand=k_cand,
+        g_max=g_max,
+        counter=counter,
+        n_acc=state.n_acc + jnp.sum(acc, axis=1, dtype=jnp.int32),
+        n_cand=state.n_cand + L,
+        n_viol=state.n_viol + jnp.sum(valid & viol, axis=1, dtype=jnp.int32),
+        gs2=state.gs2 + jnp.sum(jnp.where(acc, gsig2, dt(0)), axis=1),
+    )
+    done, t_stop = state.done, state.t_stop
+    if cfg.noise and cfg.scheme == "kicks":
+        kick_last = any_ & at_last(kick)
+        changes["sig_base"] = jnp.where(kick_last, state.sig_base + xi2 * (t_last - state.t_base), state.sig_base)
+        changes["t_base"] = jnp.where(kick_last, t_last, state.t_base)
+        changes["since_kick"] = jnp.where(kick_last, 0, state.since_kick + jnp.sum(acc, axis=1, dtype=jnp.int32))
+    if cfg.crossing:
+        changes["kin"] = jnp.where(any_, at_last(kin_k), state.kin)
+        changes["mom"] = jnp.where(any_[:, None], jnp.take_along_axis(mom_k, last[:, None, None], axis=1)[:, 0],
+                                   state.mom)
+        if cfg.noise:
+            changes["sig_sum"] = jnp.where(any_, at_last(sig_k), state.sig_sum)
+        cr = any_ & at_last(crossed)
+        done, t_stop = done | cr, jnp.where(cr, t_last, t_stop)
+        if cfg.adapt_majorant:
+            changes["T_adapt"] = jnp.where(adapt_last, at_last(T_est), state.T_adapt)
+            changes["n_adapt"] = state.n_adapt + adapt_last
+    if cfg.count_stop:
+        rc = any_ & at_last(reached)
+        done, t_stop = done | rc, jnp.where(rc, t_last, t_stop)
+    changes.update(done=done, t_stop=t_stop)
     return eqx_replace(state, **changes)
+
+
+def _per_candidate(state):
+    """The state's per-realisation noise bookkeeping broadcast over the block axis (for `level_at`)."""
+    return eqx_replace(state, sig_base=state.sig_base[:, None], t_base=state.t_base[:, None])
 
 
 def eqx_replace(state, **changes):
@@ -157,11 +226,7 @@ def eqx_replace(state, **changes):
     return eqx.tree_at(lambda s: [getattr(s, n) for n in names], state, [changes[n] for n in names])
 
 
-def _advance(state: Ensemble, alpha, xi2, target, T_cross, n_stop, max_iter, cfg: Config):
-    TRACE_COUNT["advance"] += 1
-    dt = state.vs.dtype
-    alpha = jnp.asarray(alpha, dt)
-
+def _advance_group(state: Ensemble, alpha, xi2, target, T_cross, n_stop, max_iter, cfg: Config):
     def active_any(s):
         return jnp.any((~s.done) & (s.t <= target))
 
@@ -177,15 +242,44 @@ def _advance(state: Ensemble, alpha, xi2, target, T_cross, n_stop, max_iter, cfg
     return state, it, active_any(state)
 
 
-@functools.partial(jax.jit, static_argnames=("cfg",))
-def advance(state: Ensemble, alpha, xi2, target, T_cross, n_stop, max_iter, *, cfg: Config):
+def _advance(state: Ensemble, alpha, xi2, target, T_cross, n_stop, max_iter, cfg: Config, groups: int = 1):
+    """The candidate loop over `groups` consecutive blocks of realisations, one block after the other.
+
+    Each block runs its own loop to completion (or `max_iter`), so its state stays in the core's cache
+    while it is stepped (a loop over all realisations at once streams the whole ensemble from memory
+    every iteration). Realisations never interact, so the blocking changes no trajectory.
+    Returns (state, iterations per group (groups,), any realisation still active).
+    """
+    TRACE_COUNT["advance"] += 1
+    dt = state.vs.dtype
+    alpha = jnp.asarray(alpha, dt)
+    if groups == 1:
+        state, it, more = _advance_group(state, alpha, xi2, target, T_cross, n_stop, max_iter, cfg)
+        return state, it[None], more
+
+    def split(x):
+        return x.reshape((groups, x.shape[0] // groups) + x.shape[1:])
+
+    def one(args):
+        st, x, tg, tc, ns = args
+        return _advance_group(st, alpha, x, tg, tc, ns, max_iter, cfg)
+
+    per = (state, xi2, target, T_cross, n_stop)
+    state, it, more = jax.lax.map(one, jax.tree_util.tree_map(split, per))
+    state = jax.tree_util.tree_map(lambda x: x.reshape((-1,) + x.shape[2:]), state)
+    return state, it, jnp.any(more)
+
+
+@functools.partial(jax.jit, static_argnames=("cfg", "groups"))
+def advance(state: Ensemble, alpha, xi2, target, T_cross, n_stop, max_iter, *, cfg: Config, groups: int = 1):
     """Run candidates until every realisation is past `target` (or crossed, or, with `cfg.count_stop`, has
-    `n_stop` (R,) accepted collisions since the stage start), or `max_iter` iterations.
+    `n_stop` (R,) accepted collisions since the stage start), or `max_iter` iterations (per group of
+    realisations: `groups` blocks of R / groups realisations, stepped one block after the other).
 
     A pause at `max_iter` leaves the state exactly as if the loop had gone on:
-    chunking never changes a trajectory.
+    chunking never changes a trajectory. Returns (state, iterations per group (groups,), more).
     """
-    return _advance(state, alpha, xi2, target, T_cross, n_stop, max_iter, cfg)
+    return _advance(state, alpha, xi2, target, T_cross, n_stop, max_iter, cfg, groups)
 
 
 @functools.partial(jax.jit, static_argnames=("cfg",))
@@ -236,12 +330,13 @@ def _synchronise(state: Ensemble, xi2, t_sync, extra_var, cfg: Config):
         # 2x too small after a Gaussian kick to 4 T (and every candidate a violation).
         g_max=state.g_max,
         counter=state.counter + 1,
-        w=rng.words(state.key, state.counter + 1, jnp.arange(n_words(d), dtype=jnp.uint32)),
+        w=block_words(state.key, state.counter + 1, state.w.shape[1], d),
         gs2=z,
         kin=jnp.sum(v * v, axis=(1, 2)),
         mom=jnp.sum(v, axis=1),
         sig_sum=z,
         t_stop=z,
+        T_adapt=jnp.ones((R,), v.dtype),  # the internal T after renormalising
         **extra,
     )
     return state, lam, T_int, a2
@@ -255,16 +350,17 @@ def sharded(mesh, axis: str = "r"):
     device runs its own candidate loop on its block of realisations (no communication inside the
     loop). A realisation's trajectory depends only on (seed, r), never on how many realisations run
     beside it, so the results are bit-identical to one device. The sharded `advance` returns the
-    iteration count and the `more` flag per device (shape (devices,)).
+    iteration counts per group (shape (devices * groups,), `groups` per device) and the `more` flag per
+    device (shape (devices,)).
     """
     from jax.sharding import PartitionSpec as P
 
     r, s = P(axis), P()
 
-    def adv(state, alpha, xi2, target, T_cross, n_stop, max_iter, *, cfg):
+    def adv(state, alpha, xi2, target, T_cross, n_stop, max_iter, *, cfg, groups=1):
         def local(st, a, x, tg, tc, ns, mi):
-            st, it, more = _advance(st, a, x, tg, tc, ns, mi, cfg)
-            return st, it[None], more[None]
+            st, it, more = _advance(st, a, x, tg, tc, ns, mi, cfg, groups)
+            return st, it, more[None]
 
         f = jax.shard_map(local, mesh=mesh, in_specs=(r, s, r, r, r, r, s), out_specs=(r, r, r), check_vma=False)
         return f(state, alpha, xi2, target, T_cross, n_stop, max_iter)
@@ -274,4 +370,4 @@ def sharded(mesh, axis: str = "r"):
                           in_specs=(r, r, r, r), out_specs=(r, r, r, r), check_vma=False)
         return f(state, xi2, t_sync, extra_var)
 
-    return (jax.jit(adv, static_argnames=("cfg",)), jax.jit(syn, static_argnames=("cfg",)))
+    return (jax.jit(adv, static_argnames=("cfg", "groups")), jax.jit(syn, static_argnames=("cfg",)))

@@ -224,7 +224,7 @@ def _get_calibration(calibration, *, alpha, dim, particles, scheme, dtype, progr
 def run_programme(programme: Programme, *, alpha, dim, particles, realisations, key_seed=0, dtype="float32",
                   scheme="lazy", calibration=None, calibration_realisations=None, calibration_tau=None,
                   chunk=20000, progress=None, out=None, n_boot=100, first_realisation=0,
-                  devices=None) -> KovacsResult:
+                  devices=None, group_size=None, candidates_per_step=None) -> KovacsResult:
     """Run a Kovacs-type programme with DSMC and return the final stage's outputs as a `KovacsResult`.
 
     **Arguments:**
@@ -233,11 +233,15 @@ def run_programme(programme: Programme, *, alpha, dim, particles, realisations, 
       and its outputs the grid (tau of (1.18) with zeta0 of (1.8)).
     - `alpha`, `dim` (2 or 3), `particles` N >= 2, `realisations` >= 1, `key_seed`, `dtype`.
     - `scheme`: "lazy" (exact noise, default) or "kicks" (the paper's).
-    - `calibration`: {c, c_err, a2_steady, a2_steady_err} to reuse; measured (and cached) otherwise.
+    - `calibration`: {c, c_err, a2_steady, a2_steady_err} to reuse; measured (and cached) otherwise, with
+      `calibration_realisations` (default `calibration.realisations_for_run(realisations)`: at least 256,
+      and enough that c_err/(2c) stays under 0.35 x the run's own error of beta - 1) and `calibration_tau`.
     - `out`: path to save the run (`granular_jax.dsmc.io`).
-    - `devices`: None (one device) or a list of JAX devices to split the realisations over
-      (`realisations` a multiple of their number; per-realisation results identical to one device).
-      The calibration run, if measured here, stays on one device.
+    - `devices`: None (every local device: on a CPU one per core after `granular_jax.use_all_cores()`)
+      or a list of JAX devices to split the realisations over; `group_size`: realisations stepped
+      together on a device (default sized to the cache). Per-realisation results are identical whatever
+      the devices, the group size or the realisation count. `candidates_per_step`: K of the exact block
+      scheme (default `runner.default_block(N)`; every K runs the same one-pair process).
 
     beta - 1 = sqrt(T_s / <T>) - 1 from ensemble-mean T; `beta_minus_1_err` is the jackknife error
     combined with c_err/(2c); `extremum` from a fit with bootstrap errors; A2_ini = a2(t_w)/a2_s from
@@ -247,14 +251,16 @@ def run_programme(programme: Programme, *, alpha, dim, particles, realisations, 
                            scheme=scheme)
     if not isinstance(programme, Programme):
         raise ProgrammeError("programme must be a granular_jax.programme.Programme")
-    cal_kw = {}
-    if calibration_realisations is not None:
-        cal_kw["realisations"] = calibration_realisations
+    from .calibration import realisations_for_run
+
+    # sized from this run by default, so the calibration's error stays under ~1/3 of the run's own
+    cal_kw = {"realisations": realisations_for_run(realisations, calibration_tau)
+              if calibration_realisations is None else calibration_realisations}
     if calibration_tau is not None:
         cal_kw["tau"] = calibration_tau
     runner = Runner(alpha=alpha, dim=dim, particles=particles, realisations=realisations, seed=key_seed,
                     dtype=dtype, scheme=scheme, chunk=chunk, progress=progress, first_realisation=first_realisation,
-                    devices=devices)
+                    devices=devices, group_size=group_size, candidates_per_step=candidates_per_step)
     cal = _get_calibration(calibration, alpha=alpha, dim=dim, particles=particles, scheme=scheme, dtype=dtype,
                            progress=runner.progress, **cal_kw)
     if cal is None and any(not (isinstance(s.drive, Drive) and s.drive.T_s == 0) for s in programme.stages):

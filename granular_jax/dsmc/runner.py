@@ -21,6 +21,7 @@ from . import engine, rng
 from .collisions import beta1
 from .initial import generator, maxwellian, sonine_or_gamma
 from .state import Config, new_ensemble
+from ..cores import default_devices
 from .thermostat import kick_every as paper_kick_every
 
 __all__ = ["Runner"]
@@ -35,11 +36,22 @@ class Runner:
     """An ensemble of `realisations` systems of `particles` particles, stepped on the host's command."""
 
     def __init__(self, *, alpha, dim, particles, realisations, seed=0, dtype="float32", scheme="lazy",
-                 chunk=20000, progress=None, first_realisation=0, devices=None, kick_every=None):
+                 chunk=20000, progress=None, first_realisation=0, devices=None, kick_every=None, group_size=None,
+                 adapt_majorant=True, candidates_per_step=None):
         """`kick_every`: the "kicks" scheme's interval N_c in accepted collisions (default the paper's
-        max(1, round(N/1000))); ignored by "lazy". `devices`: None (default) runs on JAX's default device; a list of devices (e.g. `jax.devices()`)
-        splits the realisation axis over them (`engine.sharded`): `realisations` must be a multiple of
-        their number, and every realisation's trajectory is bit-identical to a one-device run."""
+        max(1, round(N/1000))); ignored by "lazy".
+
+        `devices`: None (default) uses every local device of JAX's default backend (on a CPU one device per
+        core once `granular_jax.use_all_cores()` has run); a list of devices splits the realisation axis
+        over them (`engine.sharded`). `group_size`: realisations stepped together on one device (default:
+        `default_group_size`, sized to the core's cache on a CPU, all of them on a GPU). Any realisation
+        count works: the ensemble is padded to a multiple of devices x groups with idle realisations that
+        never take a step and are never reported. Every realisation's trajectory is bit-identical whatever
+        the devices, the group size or the number of realisations beside it. `adapt_majorant`: in a
+        stage that ends at a temperature crossing, g_max follows each realisation's own T (default; False
+        keeps it fixed until the next synchronisation). `candidates_per_step`: K, the block of candidates
+        each realisation draws per loop iteration (default `default_block(N)`); every K gives the same
+        candidate sequence and outcomes as K = 1 (engine._step)."""
         if dtype == "float64" and not jax.config.jax_enable_x64:
             jax.config.update("jax_enable_x64", True)
         self.alpha = float(alpha)
@@ -54,8 +66,14 @@ class Runner:
         self.progress = sys.stderr.isatty() if progress is None else bool(progress)
         self.first = int(first_realisation)
         self.base_cfg = Config(particles=self.N, dim=self.dim, scheme=scheme, noise=True, crossing=0,
-                               kick_every=_kick_every(kick_every, self.N), dtype=dtype)
+                               kick_every=_kick_every(kick_every, self.N), dtype=dtype,
+                               adapt_majorant=bool(adapt_majorant))
         self._setup_devices(devices)
+        self._setup_groups(group_size)
+        K = default_block(self.N) if candidates_per_step is None else candidates_per_step
+        if isinstance(K, bool) or int(K) != K or K < 1:
+            raise ValueError(f"candidates-per-step must be an integer >= 1, got {K}")
+        self.block = int(K)
         self.state = None
         self.scale = np.ones(self.R)  # physical v = scale * internal v
         self.t0 = np.zeros(self.R)  # stage-relative physical time of the internal clock's zero
@@ -68,14 +86,9 @@ class Runner:
     def _setup_devices(self, devices):
         self.mesh = None
         self._advance, self._synchronise = engine.advance, engine.synchronise
-        if devices is None:
-            self.devices = [jax.devices()[0]]
-            return
-        devices = list(devices)
+        devices = default_devices() if devices is None else list(devices)
         if not devices:
             raise ValueError("devices must be a non-empty list of JAX devices")
-        if self.R % len(devices):
-            raise ValueError(f"realisations ({self.R}) must be a multiple of the number of devices ({len(devices)})")
         self.devices = devices
         if len(devices) == 1:
             self._place = lambda s: jax.device_put(s, devices[0])
@@ -85,6 +98,28 @@ class Runner:
         self.mesh = Mesh(np.asarray(devices), ("r",))
         self._sharding = NamedSharding(self.mesh, PartitionSpec("r"))
         self._advance, self._synchronise = engine.sharded(self.mesh, "r")
+
+    def _setup_groups(self, group_size):
+        ndev = len(self.devices)
+        per_device = -(-self.R // ndev)
+        if group_size is None:
+            group_size = default_group_size(self.N, self.dim, self.np_dtype, self.devices[0].platform)
+        if isinstance(group_size, bool) or int(group_size) != group_size or group_size < 1:
+            raise ValueError(f"group-size must be an integer >= 1 (realisations stepped together), got {group_size}")
+        self.groups = -(-per_device // min(int(group_size), per_device))  # groups per device
+        self.group_size = -(-per_device // self.groups)  # as even as possible: the least padding
+        self.Rp = ndev * self.groups * self.group_size  # realisations in the state, idle padding included
+
+    def _pad(self, x):
+        """(R, ...) host array -> (Rp, ...), the padding rows copies of the last realisation's."""
+        x = np.asarray(x)
+        if self.Rp == self.R:
+            return x
+        return np.concatenate([x, np.repeat(x[-1:], self.Rp - self.R, axis=0)])
+
+    def _idle(self):
+        """`done` for a new stage: True on the padding only (it never takes a step)."""
+        return jnp.asarray(np.arange(self.Rp) >= self.R)
 
     def _place(self, state):
         """The state on its device(s): axis 0 of every array split over the mesh when sharded."""
@@ -108,12 +143,12 @@ class Runner:
         v -= v.mean(axis=1, keepdims=True)
         Tr = np.sum(v * v, axis=(1, 2)) / (N * d)
         self.scale = np.sqrt(Tr)
-        vint = (v / self.scale[:, None, None]).astype(self.np_dtype)
-        key = rng.realisation_keys(self.seed, self.first, self.R)
-        self.state = new_ensemble(jnp.asarray(vint), key, jnp.full((self.R,), _G_MAX0, self.np_dtype))
+        vint = self._pad((v / self.scale[:, None, None]).astype(self.np_dtype))
+        key = rng.realisation_keys(self.seed, self.first, self.Rp)
+        self.state = new_ensemble(jnp.asarray(vint), key, jnp.full((self.Rp,), _G_MAX0, self.np_dtype), self.block)
         # candidate k happens at internal time k * dt: the first one at dt, not at 0
-        self.state = engine.eqx_replace(self.state, t=jnp.full((self.R,), time_per_candidate(_G_MAX0, N, d),
-                                                                self.np_dtype))
+        self.state = engine.eqx_replace(self.state, t=jnp.full((self.Rp,), time_per_candidate(_G_MAX0, N, d),
+                                                                self.np_dtype), done=self._idle())
         self.state = self._place(self.state)
         c2 = np.sum(v * v, axis=-1)
         self.T = Tr
@@ -134,13 +169,13 @@ class Runner:
                                    count_stop=bool(count_stop))
 
     def _xi2_int(self):
-        return jnp.asarray(self.xi2 / self.scale**3, self.np_dtype)
+        return jnp.asarray(self._pad(self.xi2 / self.scale**3), self.np_dtype)
 
     def start_stage(self):
         self.t0 = np.zeros(self.R)
         s = self.state
-        zi = jnp.zeros((self.R,), jnp.int32)
-        self.state = self._place(engine.eqx_replace(s, n_acc=zi, n_cand=zi, done=jnp.zeros((self.R,), bool)))
+        zi = jnp.zeros((self.Rp,), jnp.int32)
+        self.state = self._place(engine.eqx_replace(s, n_acc=zi, n_cand=zi, done=self._idle()))
 
     def run_until(self, t_target, *, crossing=0, T_cross=None, n_stop=None, bar=None):
         """Advance every realisation to stage-relative physical time `t_target` (scalar or (R,)),
@@ -150,21 +185,28 @@ class Runner:
         cfg = self._cfg(crossing, count_stop=n_stop is not None)
         tt = np.broadcast_to(np.asarray(t_target, float), (self.R,))
         target = np.where(np.isinf(tt), np.inf, (tt - self.t0) * self.scale)
-        target = jnp.asarray(target, self.np_dtype)
+        target = jnp.asarray(self._pad(target), self.np_dtype)
         Tc = np.zeros(self.R) if T_cross is None else np.asarray(T_cross, float) / self.scale**2
-        Tc = jnp.asarray(np.broadcast_to(Tc, (self.R,)), self.np_dtype)
+        Tc = jnp.asarray(self._pad(np.broadcast_to(Tc, (self.R,))), self.np_dtype)
         alpha = jnp.asarray(self.alpha, self.np_dtype)
         xi2 = self._xi2_int()
         max_iter = jnp.asarray(self.chunk, jnp.int32)
-        ns = jnp.full((self.R,), np.iinfo(np.int32).max if n_stop is None else int(n_stop), jnp.int32)
-        while True:
-            self.state, it, more = self._advance(self.state, alpha, xi2, target, Tc, ns, max_iter, cfg=cfg)
-            it = np.asarray(it).reshape(-1)  # one count per device when sharded
-            self.candidates += int(np.sum(it)) * (self.R // it.size)
-            if bar is not None:
-                bar.update(int(np.max(it)))
-            if not bool(np.any(np.asarray(more))):
-                return
+        ns = jnp.full((self.Rp,), np.iinfo(np.int32).max if n_stop is None else int(n_stop), jnp.int32)
+        c0 = self._n_cand()
+        try:
+            while True:
+                self.state, it, more = self._advance(self.state, alpha, xi2, target, Tc, ns, max_iter, cfg=cfg,
+                                                     groups=self.groups)
+                it = np.asarray(it).reshape(-1)  # loop iterations of each group (devices x groups)
+                if bar is not None:
+                    bar.update(int(np.sum(it)) // it.size)
+                if not bool(np.any(np.asarray(more))):
+                    return
+        finally:
+            self.candidates += self._n_cand() - c0  # real candidates (idle slots and padding not counted)
+
+    def _n_cand(self):
+        return int(np.sum(np.asarray(self.state.n_cand, np.int64)))
 
     def sync(self, t_sync=None, extra_var=None, crossing=0):
         """Synchronise at stage-relative physical `t_sync` (None: at each realisation's crossing).
@@ -173,30 +215,32 @@ class Runner:
         """
         cfg = self._cfg(0)  # the synchronisation does not depend on the crossing flag
         s = self.state
+        R = self.R
         if t_sync is None:
-            t_int = np.asarray(s.t_stop, float)
+            t_int = np.asarray(s.t_stop, float)[:R]
         else:
             t_int = (np.broadcast_to(np.asarray(t_sync, float), (self.R,)) - self.t0) * self.scale
-        gs2 = np.asarray(s.gs2, float) * self.scale**2
-        n_acc = np.asarray(s.n_acc)
+        gs2 = np.asarray(s.gs2, float)[:R] * self.scale**2
+        n_acc = np.asarray(s.n_acc)[:R]
         ev = np.zeros(self.R) if extra_var is None else np.asarray(extra_var, float) / self.scale**2
         self.state, lam, T_int, a2 = self._synchronise(
-            s, self._xi2_int(), jnp.asarray(t_int, self.np_dtype), jnp.asarray(ev, self.np_dtype), cfg=cfg)
-        T_int = np.asarray(T_int, float)
+            s, self._xi2_int(), jnp.asarray(self._pad(t_int), self.np_dtype),
+            jnp.asarray(self._pad(ev), self.np_dtype), cfg=cfg)
+        T_int = np.asarray(T_int, float)[:R]
         T = T_int * self.scale**2
         self.t0 = self.t0 + t_int / self.scale
         self.scale = self.scale * np.sqrt(T_int)
         self.T = T
-        self.a2 = np.asarray(a2, float)
+        self.a2 = np.asarray(a2, float)[:R]
         return {"T": T, "a2": self.a2, "n_acc": n_acc, "gs2": gs2, "t": self.t0.copy()}
 
     def accepted(self):
         """(R,) accepted collisions since the stage start."""
-        return np.asarray(self.state.n_acc)
+        return np.asarray(self.state.n_acc)[: self.R]
 
     def clear_stops(self):
         """Let realisations stopped at a collision count (`run_until(n_stop=...)`) run on."""
-        self.state = self._place(engine.eqx_replace(self.state, done=jnp.zeros((self.R,), bool)))
+        self.state = self._place(engine.eqx_replace(self.state, done=self._idle()))
 
     def rescale_to(self, T):
         """Velocities rescaled so that every realisation's T is exactly `T` (right after a sync)."""
@@ -204,10 +248,16 @@ class Runner:
         self.T = np.full(self.R, float(T))
 
     def majorant_violations(self):
-        return int(np.sum(np.asarray(self.state.n_viol)))
+        return int(np.sum(np.asarray(self.state.n_viol)[: self.R]))
+
+    def counts(self):
+        """(candidates, accepted collisions) since the stage start, summed over the realisations (int)."""
+        s = self.state
+        return (int(np.sum(np.asarray(s.n_cand, np.int64)[: self.R])),
+                int(np.sum(np.asarray(s.n_acc, np.int64)[: self.R])))
 
     def velocities(self):
-        return np.asarray(self.state.v, float) * self.scale[:, None, None]
+        return np.asarray(self.state.v, float)[: self.R] * self.scale[:, None, None]
 
 
 def _kick_every(value, N):
@@ -216,6 +266,46 @@ def _kick_every(value, N):
     if isinstance(value, bool) or int(value) != value or value < 1:
         raise ValueError(f"kick-every must be an integer >= 1 (accepted collisions between kicks), got {value}")
     return int(value)
+
+
+# Realisation state that fits in half a core's L2 cache is stepped fastest (measured, docs/performance.md).
+_CACHE_FALLBACK = 2 * 2**20  # bytes of L2 assumed where the OS does not tell
+
+
+def l2_cache_bytes() -> int:
+    """Per-core L2 cache size (Linux sysfs), or a 2 MiB guess elsewhere."""
+    import glob
+
+    for f in sorted(glob.glob("/sys/devices/system/cpu/cpu0/cache/index*/level")):
+        try:
+            if open(f).read().strip() == "2":
+                txt = open(f.replace("level", "size")).read().strip().upper()
+                mult = {"K": 2**10, "M": 2**20}.get(txt[-1], 1)
+                return int(txt.rstrip("KM")) * mult
+        except (OSError, ValueError):
+            continue
+    return _CACHE_FALLBACK
+
+
+def default_group_size(N, dim, dtype, platform="cpu") -> int:
+    """Realisations stepped together on one device: on a CPU as many as fill the L2 cache (at least
+    `_MIN_GROUP`, so the loop's fixed cost per iteration stays small); on an accelerator all of them."""
+    if platform != "cpu":
+        return 2**31 - 1
+    per = N * (dim + 1) * np.dtype(dtype).itemsize
+    return max(_MIN_GROUP, l2_cache_bytes() // per)
+
+
+_MIN_GROUP = 64
+
+
+def default_block(N) -> int:
+    """Candidates per loop iteration K for N particles: 8 (mean prefix 7.7 at N = 1024), fewer where a
+    repeated particle would cut most blocks short (the chance of a repeat among K pairs is ~2K^2/N)."""
+    for K, n_min in ((8, 512), (4, 64), (2, 16)):
+        if N >= n_min:
+            return K
+    return 1
 
 
 def time_per_candidate(g_max, N, d):

@@ -33,6 +33,8 @@ class Config:
       its threshold (tracks the kinetic energy and momentum incrementally).
     - `count_stop`: stop each realisation after its accepted collision number `n_stop` of the stage
       (outputs on a grid of collisions per particle s = 2 n_acc / N).
+    - `adapt_majorant`: in crossing stages, g_max follows the realisation's tracked T (engine.py);
+      False keeps it fixed between synchronisations (the engine before issue 11, for comparison).
     """
 
     particles: int
@@ -43,6 +45,7 @@ class Config:
     count_stop: bool = False
     kick_every: int = 1
     dtype: str = "float32"
+    adapt_majorant: bool = True
 
     def __post_init__(self):
         if self.dim not in (2, 3):
@@ -73,7 +76,7 @@ class Ensemble(eqx.Module):
     g_max: jax.Array  # (R,) majorant of |g| (internal)
     counter: jax.Array  # (R,) uint32 random-stream counter
     key: jax.Array  # (R, 2) uint32 per-realisation key
-    w: jax.Array  # (R, 2 + 3d) uint32 random words of the next candidate: words(key, counter)
+    w: jax.Array  # (R, K, 2 + 3d) uint32 random words of the next K candidates: words(key, counter + k)
     n_acc: jax.Array  # (R,) int32 accepted collisions since the stage start
     n_cand: jax.Array  # (R,) int32 candidates since the stage start
     n_viol: jax.Array  # (R,) int32 majorant violations (detected and corrected)
@@ -84,6 +87,8 @@ class Ensemble(eqx.Module):
     sig_sum: jax.Array  # (R,) sum_i sig_i (tracked only in crossing stages)
     done: jax.Array  # (R,) bool: crossed (or reached its collision count)
     t_stop: jax.Array  # (R,) internal time of the crossing (or of the collision that reached the count)
+    T_adapt: jax.Array  # (R,) tracked internal T at the last majorant adaptation (crossing stages)
+    n_adapt: jax.Array  # (R,) int32 majorant adaptations to the tracked T (crossing stages)
 
     @property
     def realisations(self) -> int:
@@ -100,8 +105,9 @@ class Ensemble(eqx.Module):
         return self.vs[..., -1]
 
 
-def new_ensemble(v, key, g_max) -> Ensemble:
-    from . import rng
+def new_ensemble(v, key, g_max, block: int = 1) -> Ensemble:
+    """A fresh ensemble; `block`: candidates per loop iteration K (the words of the next K are carried)."""
+    from .engine import block_words
 
     R, N, d = v.shape
     dt = v.dtype
@@ -117,7 +123,7 @@ def new_ensemble(v, key, g_max) -> Ensemble:
         g_max=jnp.asarray(g_max, dt),
         counter=jnp.zeros((R,), jnp.uint32),
         key=key,
-        w=rng.words(key, jnp.zeros((R,), jnp.uint32), jnp.arange(2 + 3 * d, dtype=jnp.uint32)),
+        w=block_words(key, jnp.zeros((R,), jnp.uint32), int(block), d),
         n_acc=zi,
         n_cand=zi,
         n_viol=zi,
@@ -128,4 +134,6 @@ def new_ensemble(v, key, g_max) -> Ensemble:
         sig_sum=z,
         done=jnp.zeros((R,), bool),
         t_stop=z,
+        T_adapt=jnp.ones((R,), dt),  # internal T is 1 (the Runner's scale)
+        n_adapt=zi,
     )
