@@ -57,6 +57,9 @@ def main(argv=None):
                         "the careful loop runs weighted only)")
     p.add_argument("--json", action="store_true")
     a = p.parse_args(argv)
+    import granular_jax
+
+    granular_jax.use_all_cores()  # the engine on one CPU device per core, as the CLI runs it
     if a.quick:
         a.particles, a.realisations, a.collisions, a.relax = 256, 32, 4.0, 2.0
     if a.peer_loop is None:

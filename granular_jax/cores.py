@@ -16,8 +16,10 @@ JAX computation of the process, so the choice must be made before that:
   does not reconfigure its user's JAX behind their back); a DSMC run that finds
   fewer CPU devices than cores says so once, with this remedy.
 
-An explicit `--xla_force_host_platform_device_count` in `XLA_FLAGS` is the
-user's choice and is left alone.
+An explicit `--xla_force_host_platform_device_count` in `XLA_FLAGS`, or
+`JAX_NUM_CPU_DEVICES` in the environment, is the user's choice and is left
+alone. `GRANULAR_JAX_CORES_HINT=0` silences the hint (dask sweeps set it for
+their single-threaded workers).
 """
 
 from __future__ import annotations
@@ -57,7 +59,9 @@ def use_all_cores(cores: int | None = None) -> int:
     import jax
 
     n = available_cores() if cores is None else int(cores)
-    if not backend_started() and "xla_force_host_platform_device_count" not in os.environ.get("XLA_FLAGS", ""):
+    user_set = ("xla_force_host_platform_device_count" in os.environ.get("XLA_FLAGS", "")
+                or (cores is None and "JAX_NUM_CPU_DEVICES" in os.environ))
+    if not backend_started() and not user_set:
         jax.config.update("jax_num_cpu_devices", n)
     try:
         return len(jax.devices("cpu"))
@@ -74,7 +78,8 @@ def default_devices() -> list:
     import jax
 
     devs = list(jax.local_devices())
-    if devs and devs[0].platform == "cpu" and len(devs) < available_cores() and not _ADVISED["done"]:
+    quiet = os.environ.get("GRANULAR_JAX_CORES_HINT") == "0"  # e.g. one single-threaded worker per core
+    if devs and devs[0].platform == "cpu" and len(devs) < available_cores() and not _ADVISED["done"] and not quiet:
         _ADVISED["done"] = True
         sys.stderr.write(
             f"granular-jax: DSMC on {len(devs)} CPU device(s) of {available_cores()} cores; for all cores call "

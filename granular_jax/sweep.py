@@ -242,6 +242,8 @@ def run_sweep(spec: SweepSpec, folder: str, *, scheduler: str = "serial", dask_a
 
             cluster = None
             if dask_address is None:
+                # each worker is one single-threaded process: the workers fill the cores, no hint to give
+                os.environ.setdefault("GRANULAR_JAX_CORES_HINT", "0")
                 cluster = LocalCluster(n_workers=n_workers, threads_per_worker=1, processes=True, dashboard_address=None)
             client = Client(dask_address or cluster)
             try:

@@ -11,6 +11,7 @@ import os
 import subprocess
 import sys
 from pathlib import Path
+import pytest
 
 ROOT = Path(__file__).resolve().parent.parent
 BENCH = ROOT / "benchmarks"
@@ -67,6 +68,7 @@ def test_matrix_quick(tmp_path):
     assert len(matrix.plan("default")) == 10 and len(matrix.plan("full")) == 128
 
 
+@pytest.mark.slow  # ~30 s from a cold cache; the default suite's 10-minute budget (tests/test_notebooks.py)
 def test_frontier_quick(tmp_path):
     out = _run("frontier.py", "--quick", "--json", str(tmp_path / "f.json"), "--plots", str(tmp_path))
     h, rows = _table(out, "N")

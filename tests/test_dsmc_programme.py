@@ -172,7 +172,11 @@ def test_kovacs_hump_small(small_cal, tmp_path):
     dA_theory = float(theory.a2_hcs(0.3, 2) - theory.a2_steady(0.3, 2))  # a2_ini - a2_s of (2.13)
     assert abs(A - dA_theory) < 3 * A_err, (A, A_err, "theory", dA_theory)
     assert A_err < 0.1
-    assert res.extremum["tau"] is not None and np.isfinite(res.extremum["beta_minus_1"])
+    # at S/N ~ 1 the extremum fit may run to its bound (seed 1 does since the majorant follows T in the
+    # window, issue 11: another trajectory); where it converges the extremum is finite (slow test: 5 sigma)
+    ex = res.extremum
+    assert ex["fit_status"] in ("ok", "at bound", "outside grid")
+    assert (ex["fit_status"] == "ok") == (ex["tau"] is not None and np.isfinite(ex["beta_minus_1"]))
     np.testing.assert_allclose(res.beta_minus_1[0], 0.0, atol=1e-6)  # every realisation rescaled to F
     assert res.A2_ini > 1.5  # a2 at t_w is near a2_HCS / a2_s = 2.3
     # The reported a2 does not jump at the rescaling: at the first output after t_w (tau = 0) it is the
@@ -259,7 +263,8 @@ def test_extremum_fit_outside_the_grid_or_at_its_bound_gives_none():
     final = {"T_s": T_s, "t": s * 2 / (float(theory.zeta0(0.3, 2)) * math.sqrt(T_s)), "T": T,
              "a2": np.full((R, s.size), 0.06), "s": np.zeros((R, s.size)), "a2_start": np.full(R, 0.06)}
     runner = types.SimpleNamespace(alpha=0.3, dim=2, N=256, R=R, seed=0, dtype="float32", scheme="lazy",
-                                   candidates=0, majorant_violations=lambda: 0, interrupted=False)
+                                   candidates=0, majorant_violations=lambda: 0, majorant_adaptations=lambda: 0,
+                                   block=1, interrupted=False)
     res = kovacs_result(final, kovacs_programme("cooling", 0.0, temperature_change=0.01, tau_max=0.2, n_outputs=9),
                         runner, CAL, n_boot=10)
     ex = res.extremum

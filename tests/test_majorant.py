@@ -38,3 +38,26 @@ def test_adapted_majorant_keeps_acceptance_and_physics():
         assert abs(x.mean() - y.mean()) < 4 * se, (x.mean(), y.mean(), se)
     # violations stay rare: well under one per realisation
     assert ra.majorant_violations() < 0.5 * ra.R
+
+
+def _after_window(adapt, seed=13, R=64, N=64):
+    r, _, _ = _window(adapt, seed, R=R, N=N)
+    v0 = r.majorant_violations()
+    g_rel = np.asarray(r.state.g_max)[: r.R]  # internal T is 1 after the crossing's synchronisation
+    r.set_drive((0.01 / 0.72) ** 1.5)  # T_s ~ 0.01: the heated stage after a Fig. 3 window
+    r.start_stage()
+    r.run_until(2.0)
+    r.sync(2.0)
+    cand, acc = r.counts()
+    return g_rel, acc / cand, r.majorant_violations() - v0
+
+
+def test_stage_after_an_adapted_window_runs_at_the_calibration_rule():
+    # the synchronisation at the crossing brings the adapted majorant back to its value relative to sqrt(T),
+    # so the next stage has the acceptance and the (rare) violations of a fixed-majorant run, the rule of the
+    # calibration; before this was so, g_max was ~0.7 sqrt(T) there and every candidate a violation
+    ga, pa, va = _after_window(True)
+    gf, pf, vf = _after_window(False)
+    assert np.all(ga > 6.0) and np.all(gf > 6.0)  # 7 sqrt(T) at the start, raised by rare violations
+    assert abs(pa / pf - 1) < 0.05, (pa, pf)
+    assert va < 0.5 * ga.size and vf < 0.5 * gf.size

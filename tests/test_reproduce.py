@@ -5,7 +5,10 @@ import os
 import subprocess
 import sys
 
+import pytest
 
+
+@pytest.mark.slow  # ~45-65 s from a cold cache: the default suite's 10-minute budget (tests/test_notebooks.py)
 def test_reproduce_dsmc_quick(tmp_path):
     env = dict(os.environ, GRANULAR_JAX_CACHE=str(tmp_path / "cache"))
     p = subprocess.run([sys.executable, "scripts/reproduce_dsmc.py", "--quick", "--alphas", "0.3", "--outdir", str(tmp_path)],

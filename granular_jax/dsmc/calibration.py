@@ -38,13 +38,19 @@ _MEMORY: dict[str, dict] = {}
 # 1.2e-4 at 256 x 50 tau). v and N cancel: c_err/(2c) <= RATIO x the run's error needs
 # R_cal tau_cal >= KAPPA M / RATIO^2.
 KAPPA = 0.6
-RATIO = 0.35  # under the issue's 0.4: right after t_w the run's error is below the steady-state estimate
+# 0.4 (the target share) x 0.65: at the extremum of a Kovacs hump, right after t_w where every realisation
+# was rescaled and with the extremum fitted over several outputs, the run's error is 0.65 of the steady-state
+# estimate (measured: Fig. 3(b), N = 1024, M = 16384: 8.8e-5 against 1.36e-4)
+RATIO = 0.26
 
 
 def realisations_for_run(realisations: int, tau: float | None = None) -> int:
     """Calibration realisations for a run of `realisations`: at least `DEFAULTS["realisations"]`, and
-    enough that c_err/(2c) stays under `RATIO` x the run's statistical error of beta - 1 (a multiple of 64)."""
+    enough that c_err/(2c) stays under ~0.4 x the run's statistical error of beta - 1 at a hump's extremum
+    (`RATIO` x its steady-state estimate; a multiple of 64)."""
     tau = DEFAULTS["tau"] if tau is None else float(tau)
+    if not (tau > 0 and np.isfinite(tau)):
+        raise ValueError(f"calibration-tau must be > 0, got {tau}")
     need = KAPPA * int(realisations) / (RATIO**2 * tau)
     return max(DEFAULTS["realisations"], 64 * int(-(-need // 64)))
 
@@ -103,11 +109,28 @@ def progress_bar(progress, desc, total=None, unit=" iter"):
     return tqdm(total=total, desc=desc, unit=unit, leave=False, mininterval=0.5)
 
 
+def _larger_cached(settings, entries):
+    """A cached calibration of the same settings with more realisations (the most), or None."""
+    want = {k: v for k, v in settings.items() if k != "realisations"}
+    best = None
+    for k, v in entries.items():
+        try:
+            s = json.loads(k)
+        except ValueError:
+            continue
+        if ({a: b for a, b in s.items() if a != "realisations"} == want and s.get("realisations", 0) >= settings[
+                "realisations"] and (best is None or s["realisations"] > best["settings"]["realisations"])):
+            best = v
+    return best
+
+
 def calibrate(*, alpha, dim, particles, scheme="lazy", dtype="float32", realisations=None, tau=None,
-              relax_tau=None, dtau=None, cache=True, progress=None, kick_every=None):
+              relax_tau=None, dtau=None, cache=True, progress=None, kick_every=None, at_least=False):
     """Measure c (T_s = c xi^(4/3)) and a2_s for these settings; cached per settings.
 
-    Returns {"c", "c_err", "a2_steady", "a2_steady_err", "settings"}.
+    `at_least`: a cached calibration of the same settings with more realisations serves too (the run
+    only needs its error to be small enough). Returns {"c", "c_err", "a2_steady", "a2_steady_err",
+    "settings"}.
     """
     alpha = float(alpha)
     if alpha >= 1:
@@ -123,6 +146,8 @@ def calibrate(*, alpha, dim, particles, scheme="lazy", dtype="float32", realisat
     key = _key(**settings)
     if cache and key in _MEMORY:
         return dict(_MEMORY[key])
+    if cache and at_least and (hit := _larger_cached(settings, _MEMORY)) is not None:
+        return dict(hit)
     f = _cache_file() if cache else None
     if f is not None and f.exists():
         try:
@@ -130,6 +155,8 @@ def calibrate(*, alpha, dim, particles, scheme="lazy", dtype="float32", realisat
             if key in disk:
                 _MEMORY[key] = disk[key]
                 return dict(disk[key])
+            if at_least and (hit := _larger_cached(settings, disk)) is not None:
+                return dict(hit)
         except (OSError, ValueError):
             pass
     T, a2, Ts_th, run = steady_series(alpha=alpha, dim=dim, particles=particles, realisations=p["realisations"],

@@ -44,7 +44,7 @@ def add_dsmc_options(parser, *, defaults=None):
     g.add_argument("--out", default=None, metavar="FILE", help="save the run (.npz with a JSON header)")
     g.add_argument("--calibration-realisations", type=int, default=None,
                    help="realisations of the calibration run of c and a2_s (default: sized from --realisations, "
-                        "at least 256, so that its error is under ~1/3 of the run's)")
+                        "at least 256, so that its error is under ~0.4 of the run's at a hump's extremum)")
     g.add_argument("--calibration-tau", type=float, default=None,
                    help="sampling length (tau) of the calibration run (default 50)")
     g.add_argument("--chunk", type=int, default=20000, help="loop iterations between progress updates")
@@ -53,7 +53,7 @@ def add_dsmc_options(parser, *, defaults=None):
                         "all of them on a GPU)")
     g.add_argument("--candidates-per-step", type=_positive_int("--candidates-per-step"), default=None,
                    metavar="K", help="candidates per realisation per loop iteration, the exact block scheme "
-                                     "(default 8 at N >= 512, 4 at N >= 64, 2 at N >= 16, else 1; docs/performance.md)")
+                                     "(default 8 at N >= 512, else 1; docs/performance.md)")
     g.add_argument("--progress", action=argparse.BooleanOptionalAction, default=None,
                    help="tqdm progress bar (default: when stderr is a terminal)")
     return parser

@@ -1,10 +1,9 @@
 """The jitted parts: the candidate loop (`advance`) and the synchronisation (`synchronise`).
 
-One loop iteration processes one candidate pair in every active realisation
-(exact one-pair-at-a-time Bird process per realisation, time counter). The
-loop is written over the batch with an explicit `active` mask rather than as a
-vmapped `while_loop`, whose batching rule would `select` the whole (R, N, d)
-velocity array every iteration; only the two touched rows are written.
+One loop iteration processes a block of up to K candidates of every active realisation's exact
+one-pair-at-a-time Bird process (time counter; `_step`). The loop is written over the batch with
+explicit masks rather than as a vmapped `while_loop`, whose batching rule would `select` the whole
+(R, N, d) velocity array every iteration; only the touched rows are written.
 
 Majorant: in a crossing stage (free cooling or heating to a temperature, with no synchronisation
 inside) g_max follows the realisation's own tracked T, rescaled by sqrt(T / T_adapt) whenever sqrt(T)
@@ -51,14 +50,16 @@ def block_words(key, counter, K: int, d: int):
 
 
 def _step(cfg: Config, state: Ensemble, alpha, xi2, target, T_cross, n_stop):
-    """One loop iteration: a block of up to K = cfg.block candidates of each realisation's one-pair process.
+    """One loop iteration: a block of up to K candidates (K = state.w.shape[1]) of each realisation's one-pair
+    process.
 
     The block's K candidates are the next K of the realisation's stream (words made at the end of the
     previous iteration). Disjoint pairs commute, so the longest prefix in which no particle repeats is
     processed together; the prefix is also cut right after any candidate that changes the rule for the
     next ones (a majorant raise or adaptation, a kick, a crossing, a count stop) and before the first
     candidate past `target`. The counter then advances by the prefix length L: the sequence of
-    candidates, their times and their outcomes are those of K = 1.
+    candidates, their times and their outcomes are those of K = 1 (up to rounding: the tracked kinetic
+    energy is summed over the block, so a T within rounding of a threshold could, rarely, flip an event).
     """
     R, N, d1 = state.vs.shape
     K = state.w.shape[1]
@@ -153,14 +154,21 @@ def _step(cfg: Config, state: Ensemble, alpha, xi2, target, T_cross, n_stop):
     L = jnp.sum(valid, axis=1, dtype=jnp.int32)
     last = jnp.maximum(L - 1, 0)
     any_ = L > 0
-    at_last = lambda x: jnp.take_along_axis(x, last[:, None], axis=1)[:, 0]  # noqa: E731
+    if K == 1:  # no gather needed: the block is the candidate
+        at_last = lambda x: x[:, 0]  # noqa: E731
+    else:
+        at_last = lambda x: jnp.take_along_axis(x, last[:, None], axis=1)[:, 0]  # noqa: E731
     acc = valid & acc_raw
 
     # write the prefix's pairs back; the rest go out of bounds (distinct indices) and are dropped
-    oob = N + 2 * kk[None, :, None] + jnp.arange(2)[None, None, :]
-    idx = jnp.where(valid[..., None], ij, oob)
     new_rows = jnp.concatenate([new_pair, new_s[..., None]], axis=-1)
-    vs = state.vs.at[ar[:, None, None], idx].set(new_rows, mode="drop", unique_indices=True)
+    if K == 1:  # one pair: write it back unchanged where the candidate is not taken (no bounds checks)
+        new_rows = jnp.where(valid[..., None, None], new_rows, rows)
+        vs = state.vs.at[ar[:, None, None], ij].set(new_rows, mode="promise_in_bounds", unique_indices=True)
+    else:
+        oob = N + 2 * kk[None, :, None] + jnp.arange(2)[None, None, :]
+        idx = jnp.where(valid[..., None], ij, oob)
+        vs = state.vs.at[ar[:, None, None], idx].set(new_rows, mode="drop", unique_indices=True)
 
     gsig = gn * cos_t
     gsig2 = gsig * gsig
@@ -325,10 +333,11 @@ def _synchronise(state: Ensemble, xi2, t_sync, extra_var, cfg: Config):
         t=t_new,
         t_ref=t_new,
         k_cand=jnp.zeros((R,), jnp.int32),
-        # The internal temperature is 1 before (at the last sync) and after renormalising, so the
-        # majorant keeps its value relative to sqrt(T). Scaling it with the velocities would leave it
-        # 2x too small after a Gaussian kick to 4 T (and every candidate a violation).
-        g_max=state.g_max,
+        # The majorant keeps its value relative to sqrt(T): relative to the internal T of 1 at the last
+        # sync, or to T_adapt where a crossing stage has re-adapted it (T_adapt = 1 otherwise). Scaling
+        # it with the velocities would leave it 2x too small after a Gaussian kick to 4 T (and every
+        # candidate a violation).
+        g_max=state.g_max / jnp.sqrt(state.T_adapt),
         counter=state.counter + 1,
         w=block_words(state.key, state.counter + 1, state.w.shape[1], d),
         gs2=z,

@@ -50,7 +50,9 @@ def save_run(path, *, programme, runner, records, calibration, result=None):
         "programme": programme.to_dict(),
         "settings": {"alpha": runner.alpha, "dim": runner.dim, "particles": runner.N, "realisations": runner.R,
                      "seed": runner.seed, "dtype": runner.dtype, "scheme": runner.scheme,
-                     "first_realisation": runner.first},
+                     "first_realisation": runner.first, "candidates_per_step": runner.block,
+                     # the majorant rule changes a crossing window at O(p/N): runs of two rules are not pooled
+                     "majorant": "follows T in crossing stages" if runner.base_cfg.adapt_majorant else "fixed"},
         "calibration": None if calibration is None else {k: calibration[k] for k in
                                                           ("c", "c_err", "a2_steady", "a2_steady_err")},
         "stages": stages,
@@ -85,7 +87,8 @@ def _final_stage(header, path):
     return ks[-1]
 
 
-_PER_RUN = ("seed", "realisations", "first_realisation")  # what may differ between pooled runs
+# what may differ between pooled runs (K changes rounding only: the same process)
+_PER_RUN = ("seed", "realisations", "first_realisation", "candidates_per_step")
 
 
 def _experiment_parts(header):

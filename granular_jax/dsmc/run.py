@@ -235,7 +235,8 @@ def run_programme(programme: Programme, *, alpha, dim, particles, realisations, 
     - `scheme`: "lazy" (exact noise, default) or "kicks" (the paper's).
     - `calibration`: {c, c_err, a2_steady, a2_steady_err} to reuse; measured (and cached) otherwise, with
       `calibration_realisations` (default `calibration.realisations_for_run(realisations)`: at least 256,
-      and enough that c_err/(2c) stays under 0.35 x the run's own error of beta - 1) and `calibration_tau`.
+      and enough that c_err/(2c) stays under ~0.4 x the run's own error of beta - 1 at the extremum) and
+      `calibration_tau`.
     - `out`: path to save the run (`granular_jax.dsmc.io`).
     - `devices`: None (every local device: on a CPU one per core after `granular_jax.use_all_cores()`)
       or a list of JAX devices to split the realisations over; `group_size`: realisations stepped
@@ -253,9 +254,9 @@ def run_programme(programme: Programme, *, alpha, dim, particles, realisations, 
         raise ProgrammeError("programme must be a granular_jax.programme.Programme")
     from .calibration import realisations_for_run
 
-    # sized from this run by default, so the calibration's error stays under ~1/3 of the run's own
-    cal_kw = {"realisations": realisations_for_run(realisations, calibration_tau)
-              if calibration_realisations is None else calibration_realisations}
+    # sized from this run by default, so the calibration's error stays under ~0.4 of the run's own
+    cal_kw = ({"realisations": realisations_for_run(realisations, calibration_tau), "at_least": True}
+              if calibration_realisations is None else {"realisations": calibration_realisations})
     if calibration_tau is not None:
         cal_kw["tau"] = calibration_tau
     runner = Runner(alpha=alpha, dim=dim, particles=particles, realisations=realisations, seed=key_seed,
@@ -353,6 +354,8 @@ def kovacs_result(final, programme, runner, cal, *, n_boot=100, wall=None, compl
         "T_err": Te,
         "candidates": runner.candidates,
         "majorant_violations": runner.majorant_violations(),
+        "majorant_adaptations": runner.majorant_adaptations(),
+        "candidates_per_step": runner.block,
         "reads_ensemble": programme.reads_ensemble,
         "complete": bool(complete),
         "interrupted": bool(runner.interrupted),

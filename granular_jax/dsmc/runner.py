@@ -190,7 +190,7 @@ class Runner:
         Tc = jnp.asarray(self._pad(np.broadcast_to(Tc, (self.R,))), self.np_dtype)
         alpha = jnp.asarray(self.alpha, self.np_dtype)
         xi2 = self._xi2_int()
-        max_iter = jnp.asarray(self.chunk, jnp.int32)
+        max_iter = jnp.asarray(max(1, self.chunk // self.groups), jnp.int32)  # `chunk` iterations per call
         ns = jnp.full((self.Rp,), np.iinfo(np.int32).max if n_stop is None else int(n_stop), jnp.int32)
         c0 = self._n_cand()
         try:
@@ -247,6 +247,10 @@ class Runner:
         self.scale = self.scale * np.sqrt(T / self.T)
         self.T = np.full(self.R, float(T))
 
+    def majorant_adaptations(self):
+        """Adaptations of the majorant to the tracked T in crossing stages, summed over realisations."""
+        return int(np.sum(np.asarray(self.state.n_adapt)[: self.R]))
+
     def majorant_violations(self):
         return int(np.sum(np.asarray(self.state.n_viol)[: self.R]))
 
@@ -268,7 +272,7 @@ def _kick_every(value, N):
     return int(value)
 
 
-# Realisation state that fits in half a core's L2 cache is stepped fastest (measured, docs/performance.md).
+# A group whose state fills about a core's L2 cache is stepped fastest (measured, docs/performance.md).
 _CACHE_FALLBACK = 2 * 2**20  # bytes of L2 assumed where the OS does not tell
 
 
@@ -300,12 +304,12 @@ _MIN_GROUP = 64
 
 
 def default_block(N) -> int:
-    """Candidates per loop iteration K for N particles: 8 (mean prefix 7.7 at N = 1024), fewer where a
-    repeated particle would cut most blocks short (the chance of a repeat among K pairs is ~2K^2/N)."""
-    for K, n_min in ((8, 512), (4, 64), (2, 16)):
-        if N >= n_min:
-            return K
-    return 1
+    """Candidates per loop iteration K for N particles: 8 at N >= 512 (mean prefix 7.7 at N = 1024), else 1.
+
+    Measured (docs/performance.md): K = 8 is 1.65x K = 1 at N = 10^4 with 32 realisations per device and
+    neutral at N = 1024 with ~170 per group; at N = 256 no K > 1 was faster than K = 1 (a repeat among K
+    pairs, chance ~2K^2/N, cuts blocks short), and K = 1 compiles a smaller loop."""
+    return 8 if N >= 512 else 1
 
 
 def time_per_candidate(g_max, N, d):
