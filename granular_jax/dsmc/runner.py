@@ -192,7 +192,7 @@ class Runner:
         xi2 = self._xi2_int()
         max_iter = jnp.asarray(max(1, self.chunk // self.groups), jnp.int32)  # `chunk` iterations per call
         ns = jnp.full((self.Rp,), np.iinfo(np.int32).max if n_stop is None else int(n_stop), jnp.int32)
-        c0 = self._n_cand()
+        c0 = self.counts()[0]
         try:
             while True:
                 self.state, it, more = self._advance(self.state, alpha, xi2, target, Tc, ns, max_iter, cfg=cfg,
@@ -203,10 +203,7 @@ class Runner:
                 if not bool(np.any(np.asarray(more))):
                     return
         finally:
-            self.candidates += self._n_cand() - c0  # real candidates (idle slots and padding not counted)
-
-    def _n_cand(self):
-        return int(np.sum(np.asarray(self.state.n_cand, np.int64)))
+            self.candidates += self.counts()[0] - c0  # real candidates (idle slots and padding not counted)
 
     def sync(self, t_sync=None, extra_var=None, crossing=0):
         """Synchronise at stage-relative physical `t_sync` (None: at each realisation's crossing).
