@@ -60,10 +60,6 @@ def _peak_memory(devices):
     return int(rss * (1 if sys.platform == "darwin" else 1024)), "process peak RSS (ru_maxrss)"
 
 
-def _counts(r):
-    return r.counts()
-
-
 def bench(*, alpha=0.3, dim=2, particles=1024, realisations=1000, dtype="float32", seed=0, scheme="lazy",
           collisions=4.0, relax_collisions=4.0, dtau=0.25, chunk=20000, devices=None, group_size=None,
           candidates_per_step=None) -> dict:
@@ -114,7 +110,7 @@ def bench(*, alpha=0.3, dim=2, particles=1024, realisations=1000, dtype="float32
         r.sync(k * dt_out)
     t_start = k * dt_out
     n_out = max(1, int(math.ceil(collisions / nu / dt_out)))
-    c0, a0 = _counts(r)
+    c0, a0 = r.counts()
     a2s, Tsamp = [], []
     w0, p0 = time.perf_counter(), time.process_time()
     sync_seconds = 0.0
@@ -129,7 +125,7 @@ def bench(*, alpha=0.3, dim=2, particles=1024, realisations=1000, dtype="float32
     np.asarray(r.state.t)
     seconds = time.perf_counter() - w0
     cpu_seconds = time.process_time() - p0
-    c1, a1 = _counts(r)
+    c1, a1 = r.counts()
     cand, acc = c1 - c0, a1 - a0
     a2r = np.mean(np.asarray(a2s), axis=0)
     Tr = np.mean(np.asarray(Tsamp), axis=0)
