@@ -93,3 +93,18 @@ def test_frontier_quick(tmp_path):
     assert default["hump_rel_err"] < 1e-8 and ode["kovacs_default"]["hump_rel_err"] < 1e-8
     for name in ("N", "realisations", "dtype", "scheme", "output", "ode"):
         assert (tmp_path / f"frontier_{name}.png").stat().st_size > 0
+
+
+def test_pinned_processes_quick():
+    """Both configurations run, report positive rates, and the pinned one ran one process per core."""
+    import os
+
+    if not hasattr(os, "sched_setaffinity"):
+        pytest.skip("pinning needs Linux")
+    out = json.loads(_run("pinned_processes.py", "--quick", "--json"))
+    cores = len(os.sched_getaffinity(0))
+    assert {r["config"] for r in out["rows"]} == {"default (one process)", "pinned processes"}
+    for r in out["rows"]:
+        assert r["accepted_per_s"] > 0 and r["candidates_per_s"] > r["accepted_per_s"]
+        assert r["processes"] == (cores if r["config"] == "pinned processes" else 1)
+        assert all(-0.5 < a2 < 0.5 for a2 in r["a2"])
