@@ -5,15 +5,12 @@ closed-form first-Sonine theory (`theory`), the Sonine ODEs integrated with
 diffrax (`sonine`), and ensemble DSMC (`granular_jax.dsmc`).
 """
 
-import jax as _jax
+# Importing the package changes no JAX configuration: the entry points that need float64 (the theory,
+# the Sonine ODEs, the fits, the runs) switch x64 on for their own call only (granular_jax.precision).
 
-# The humps are 1e-3 to 1e-4 of T and the long-time tails reach 1e-7: the Sonine
-# engine and float64 DSMC need double precision, so it is switched on here.
-# Arrays keep the dtype they are created with (DSMC defaults to float32).
-_jax.config.update("jax_enable_x64", True)
-
-from . import theory as theory  # noqa: E402
-from .cores import use_all_cores as use_all_cores  # noqa: E402
+from . import theory as theory
+from .cores import use_all_cores as use_all_cores
+from .precision import float64 as float64
 from .programme import (
     Drive as Drive,
     Duration as Duration,

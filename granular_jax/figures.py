@@ -47,6 +47,7 @@ from .programme import (
     kovacs_programme,
 )
 from .sonine import SonineModel, Tolerances, rescaled_rhs, solve_physical, solve_rescaled, solve_to_temperature
+from .precision import float64
 
 __all__ = [
     "programme_trajectory",
@@ -88,6 +89,7 @@ def _stage_T_s(stage, T_now):
     return float(stage.drive.target) if stage.drive.target is not None else T_now
 
 
+@float64
 def programme_trajectory(programme: Programme, *, alpha: float, dim: int = 2, n: int = 200, t_before: float = 1.0):
     """T(t), a2(t) and xi(t) of a programme in physical time, from the Sonine ODEs (1.7) + (1.14).
 
@@ -158,6 +160,7 @@ def programme_trajectory(programme: Programme, *, alpha: float, dim: int = 2, n:
     }
 
 
+@float64
 def protocol_data(alpha: float = 0.8, dim: int = 2, *, R_cool: float = 0.25, R_heat: float = 4.0, tau_w: float = 0.5, tau_max: float = 3.0, n: int = 200):
     """The cooling and heating Kovacs programmes of Fig. 1, in physical time.
 
@@ -185,6 +188,7 @@ def protocol_data(alpha: float = 0.8, dim: int = 2, *, R_cool: float = 0.25, R_h
     return out
 
 
+@float64
 def fig_protocol(data=None, **kw) -> Figure:
     """Fig. 1: xi(t) (top) and T(t) (bottom) for the cooling (a) and heating (b) programmes.
 
@@ -240,6 +244,7 @@ def fig_protocol(data=None, **kw) -> Figure:
 # --- Fig. 2 ---------------------------------------------------------------------
 
 
+@float64
 def a2_ratio_data(dim: int = 2, n: int = 400, alpha_max: float = 0.99):
     """a2_HCS/a2_s, a2_s (1.10), B from (1.15) and (eq:B), and B/(B-1) against alpha.
 
@@ -268,6 +273,7 @@ def a2_ratio_data(dim: int = 2, n: int = 400, alpha_max: float = 0.99):
     }
 
 
+@float64
 def fig_a2_ratio(data=None, **kw) -> Figure:
     """Fig. 2: a2_HCS/a2_s vs alpha; insets a2_s (top) and B (bottom)."""
     d = a2_ratio_data(**kw) if data is None else data
@@ -305,6 +311,7 @@ def fig_a2_ratio(data=None, **kw) -> Figure:
 # --- Kovacs humps: theory analogue of Figs. 3 and 5 ------------------------------
 
 
+@float64
 def kovacs_humps_data(alphas=(0.0, 0.3, 0.8), dim: int = 2, *, temperature_change: float = 0.01, tau_max: float = 2.0, n: int = 201):
     """beta - 1 after t_w from the theory ((2.13)) and sonine ((1.17)) engines.
 
@@ -335,6 +342,7 @@ def kovacs_humps_data(alphas=(0.0, 0.3, 0.8), dim: int = 2, *, temperature_chang
     return out
 
 
+@float64
 def fig_kovacs_humps(data=None, **kw) -> Figure:
     """beta(tau) - 1 at alpha = 0, 0.3, 0.8: (2.13) dashed, Sonine ODE (1.17) solid."""
     d = kovacs_humps_data(**kw) if data is None else data
@@ -369,6 +377,7 @@ def fig_kovacs_humps(data=None, **kw) -> Figure:
 # --- Figs. 6-8: A2(tau_w) -------------------------------------------------------
 
 
+@float64
 def waiting_data(alpha: float = 0.3, dim: int = 2, protocol: str = "cooling", ratios=None, *, tau_w_max: float = 2.0, n: int = 201):
     """A2(tau_w) for several R = T_s(xi1)/T_s(xi0), the converged limit, and the optimal tau_w*.
 
@@ -411,6 +420,7 @@ def _draw_waiting(ax, d, label_fmt, limit_label):
     ax.set_xlim(0, tw[-1])
 
 
+@float64
 def fig_waiting_cooling(data=None, **kw) -> Figure:
     """Fig. 6: A2(tau_w), cooling, alpha = 0.3; dots mark the optimal tau_w*."""
     d = waiting_data(**{"protocol": "cooling", **kw}) if data is None else data
@@ -433,6 +443,7 @@ def fig_waiting_cooling(data=None, **kw) -> Figure:
     return fig
 
 
+@float64
 def fig_waiting_heating(data=None, **kw) -> Figure:
     """Fig. 7: A2(tau_w), heating, alpha = 0.3; dots mark the optimal tau_w*."""
     d = waiting_data(**{"protocol": "heating", **kw}) if data is None else data
@@ -450,6 +461,7 @@ def fig_waiting_heating(data=None, **kw) -> Figure:
     return fig
 
 
+@float64
 def waiting_alphas_data(alphas=(0.0, 0.3, 0.5, 0.8, 0.9), dim: int = 2, R: float = 1 / 25, *, tau_w_max: float = 2.0, n: int = 201):
     """Fig. 8: A2(tau_w) for the cooling protocol at R = 1/25 and several alphas, with tau_w*."""
     tw = _tau_w_grid(tau_w_max, n)
@@ -461,6 +473,7 @@ def waiting_alphas_data(alphas=(0.0, 0.3, 0.5, 0.8, 0.9), dim: int = 2, R: float
     return {"dim": dim, "R": R, "tau_w": tw, "curves": curves}
 
 
+@float64
 def fig_waiting_alphas(data=None, **kw) -> Figure:
     """Fig. 8: A2(tau_w), cooling, T_s(xi1)/T_s(xi0) = 1/25, several alphas."""
     d = waiting_alphas_data(**kw) if data is None else data
@@ -483,6 +496,7 @@ def fig_waiting_alphas(data=None, **kw) -> Figure:
 # --- optimal waiting time vs R ----------------------------------------------------
 
 
+@float64
 def optimal_waiting_time_data(alpha: float = 0.3, dim: int = 2, *, n: int = 25, R_min: float = 1e-6, R_max: float = 1e4):
     """tau_w*(R) and t_w*(R) for cooling (R_min..0.8) and heating (1.25..R_max).
 
@@ -506,6 +520,7 @@ def optimal_waiting_time_data(alpha: float = 0.3, dim: int = 2, *, n: int = 25, 
     return out
 
 
+@float64
 def fig_optimal_waiting_time(data=None, **kw) -> Figure:
     """tau_w* (left) and t_w* (right) vs R = T_s(xi1)/T_s(xi0): t_w* diverges as R -> 0."""
     d = optimal_waiting_time_data(**kw) if data is None else data
@@ -532,6 +547,7 @@ def fig_optimal_waiting_time(data=None, **kw) -> Figure:
 # --- Fig. 9: phase diagram ----------------------------------------------------------
 
 
+@float64
 def hump_sign_grid(alphas, xi_ratios, dim: int = 2, *, tau_w: float = 0.5, tau_max: float = 2.0, n_tau: int = 201):
     """Sign of the T hump after a Kovacs programme, on an (alpha, xi1/xi0) grid.
 
@@ -568,6 +584,7 @@ def hump_sign_grid(alphas, xi_ratios, dim: int = 2, *, tau_w: float = 0.5, tau_m
     return sign, b_ext, du
 
 
+@float64
 def phase_diagram_data(dim: int = 2, *, n_alpha: int = 49, n_xi: int = 40, xi_min: float = 0.1, xi_max: float = 10.0, tau_w: float = 0.5, n_tau: int = 201, n_bisect: int = 20):
     """Fig. 9: the sign of the T hump on a grid of alpha in [0, 0.98] and xi1/xi0 (log grid, 1 excluded).
 
@@ -603,6 +620,7 @@ def phase_diagram_data(dim: int = 2, *, n_alpha: int = 49, n_xi: int = 40, xi_mi
     }
 
 
+@float64
 def fig_phase_diagram(data=None, **kw) -> Figure:
     """Fig. 9: computed sign of the T hump in (alpha, xi1/xi0); alpha_c dashed, xi1 = xi0 solid."""
     from matplotlib.colors import ListedColormap
@@ -645,6 +663,7 @@ def fig_phase_diagram(data=None, **kw) -> Figure:
 # --- Fig. 10: long times -------------------------------------------------------------
 
 
+@float64
 def reference_state_data(alpha: float = 0.3, dim: int = 2, *, temperature_change: float = 0.01, tau_max: float = 10.0, n: int = 501):
     """Fig. 10: a2 - a2_s and beta - 1 after t_w up to tau_max, with (2.17)/(2.15) and (2.21).
 
@@ -696,6 +715,7 @@ def reference_state_data(alpha: float = 0.3, dim: int = 2, *, temperature_change
     }
 
 
+@float64
 def fig_reference_state(data=None, **kw) -> Figure:
     """Fig. 10: (a) zoom of a2 - a2_s for tau >= 1, (b) |a2 - a2_s| on a log scale, (c) (A2-1)/(beta-1)."""
     d = reference_state_data(**kw) if data is None else data
@@ -735,6 +755,7 @@ def fig_reference_state(data=None, **kw) -> Figure:
 # --- Table II -----------------------------------------------------------------------
 
 
+@float64
 def table2_rows(alphas=(0.9, 0.3), dim: int = 2, *, R_cool: float = 1 / 25, R_heat: float = 25.0, tau_w: float = 0.25, engine: str = "sonine"):
     """Table II's rows, every entry from a computed Kovacs run (`kovacs`, engine `engine`).
 
@@ -775,6 +796,7 @@ def table2_rows(alphas=(0.9, 0.3), dim: int = 2, *, R_cool: float = 1 / 25, R_he
     return rows
 
 
+@float64
 def table2_markdown(rows=None, **kw) -> str:
     """Table II as a Markdown table (the paper's columns, plus the computed numbers behind them)."""
     rows = table2_rows(**kw) if rows is None else rows

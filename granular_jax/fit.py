@@ -39,6 +39,7 @@ import optimistix as optx
 
 from . import theory
 from .sonine import SonineModel, Tolerances, solve_rescaled
+from .precision import float64
 
 __all__ = ["BFit", "fit_B", "fit_B_saved_run", "decay_from_saved_run", "decay_from_saved_runs", "default_window", "model_a2", "fit_exponential", "loss"]
 
@@ -55,6 +56,7 @@ def default_window(B_guess: float) -> tuple[float, float]:
 FIT_TOL = Tolerances(rtol=1e-9, atol=1e-13)
 
 
+@float64
 def model_a2(params, tau, a2_ini, *, fit_a2_ini=False, tol=FIT_TOL, forward_mode=False, throw=True):
     """a2(tau) of (1.17) for params = (B, a2_s[, a2_ini]) from beta = 1 at tau = 0."""
     B, a2s = params[0], params[1]
@@ -78,6 +80,7 @@ def _residuals(params, args):
     return (model_a2(full, tau, a2_ini, fit_a2_ini=fit_a2_ini, forward_mode=True, throw=False) - a2) / err
 
 
+@float64
 def loss(params, tau, a2, a2_err, a2_ini, fit_a2_ini=False):
     """Half the weighted sum of squares: what the fit minimises (for gradient checks)."""
     r = (model_a2(params, tau, a2_ini, fit_a2_ini=fit_a2_ini) - a2) / a2_err
@@ -146,6 +149,7 @@ class BFit:
         )
 
 
+@float64
 def fit_exponential(tau, a2, a2_err, a2_s, a2_ini):
     """Cross-check (2.8b): weighted linear fit of ln((a2 - a2_s)/(a2_ini - a2_s)) = -4 B tau.
 
@@ -194,6 +198,7 @@ def _resample_moments(R, idx):
     return m1 + R.mean(0), np.sqrt(np.maximum(var, 0.0)) / math.sqrt(M)
 
 
+@float64
 def fit_B(
     tau,
     a2=None,
@@ -331,6 +336,7 @@ def fit_B(
     )
 
 
+@float64
 def decay_from_saved_run(path):
     """(tau, per-realisation a2 (realisations, K), header) of the final stage of a saved DSMC run.
 
@@ -340,6 +346,7 @@ def decay_from_saved_run(path):
     return tau, a2, headers[0]
 
 
+@float64
 def decay_from_saved_runs(paths):
     """`decay_from_saved_run` of several runs of one experiment (different seeds) pooled into one
     ensemble: (tau, a2 (sum of realisations, K), headers). See `dsmc.io.load_runs_pooled`."""
@@ -358,6 +365,7 @@ def decay_from_saved_runs(paths):
     return tau, a2, headers
 
 
+@float64
 def fit_B_saved_run(path, *, a2_steady=None, a2_steady_err=None, **kw) -> BFit:
     """`fit_B` on the final stage of a run saved by `kovacs --engine dsmc --out FILE`.
 

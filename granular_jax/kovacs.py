@@ -41,6 +41,7 @@ from .programme import (
 )
 from .result import KovacsResult
 from .sonine import SonineModel, Tolerances, rescaled_extremum, solve_physical, solve_rescaled, solve_to_temperature
+from .precision import float64
 
 __all__ = [
     "run_programme",
@@ -93,6 +94,7 @@ def _initial_state(initial, model):
     raise ProgrammeError(f"unknown initial state {initial!r}")
 
 
+@float64
 def run_programme(
     programme: Programme,
     *,
@@ -225,6 +227,7 @@ def run_programme(
     )
 
 
+@float64
 def kovacs(
     *,
     alpha: float,
@@ -249,6 +252,7 @@ def kovacs(
 # --- the window: A2(tau_w), Figs. 6-8 -------------------------------------------
 
 
+@float64
 def window_A2_curve(alpha, dim, temperature_ratio, tau_w, *, dtype=jnp.float64, B="explicit"):
     """A2(tau_w) after a window under xi1 from the steady state at xi0, Figs. 6-8.
 
@@ -270,6 +274,7 @@ def window_A2_curve(alpha, dim, temperature_ratio, tau_w, *, dtype=jnp.float64, 
     return A2[-len(np.atleast_1d(tau_w)):]
 
 
+@float64
 def window_A2_limit(alpha, dim, protocol, tau_w, *, tol=1e-4, B="explicit"):
     """The converged limit R -> 0 (cooling) or R -> inf (heating) of `window_A2_curve`.
 
@@ -287,6 +292,7 @@ def window_A2_limit(alpha, dim, protocol, tau_w, *, tol=1e-4, B="explicit"):
     return prev, R
 
 
+@float64
 def optimal_waiting_time(alpha, dim, temperature_ratio, *, tau_max=10.0, B="explicit"):
     """The waiting time that maximises |A2(tau_w) - 1|: (tau_w*, t_w*, A2(tau_w*)).
 

@@ -1,6 +1,7 @@
 """Plots of results from any engine (the paper's own figures live in `figures`)."""
 
 from __future__ import annotations
+from .precision import float64
 
 __all__ = ["plot_hump", "save_hump_plot", "plot_sweep_humps", "plot_sweep_extrema", "plot_A2_map", "plot_B_vs_alpha", "B_fits_of_sweep"]
 
@@ -148,6 +149,7 @@ def plot_B_vs_alpha(fits, ax=None, dim=2):
     return fig
 
 
+@float64
 def B_fits_of_sweep(ds, window=None):
     """Fit B to each DSMC point's mean a2 decay (Jacobian errors: points taken as independent)."""
     import numpy as np

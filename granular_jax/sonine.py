@@ -25,6 +25,7 @@ import jax.numpy as jnp
 import optimistix as optx
 
 from . import theory
+from .precision import float64
 
 __all__ = [
     "SonineModel",
@@ -51,6 +52,7 @@ class SonineModel(eqx.Module):
     zeta0_B: jax.Array
 
     @staticmethod
+    @float64
     def from_alpha(alpha, dim: int = 2, *, B="explicit", a2_s=None, dtype=None):
         a = jnp.asarray(alpha, dtype=dtype if dtype is not None else jnp.result_type(float))
         z = theory.zeta0(a, dim)
@@ -140,6 +142,7 @@ def _rescaled_dt0(y0):
     return 1e-2 * jnp.minimum(jnp.minimum(beta0, 1 / beta0**2), 1.0)
 
 
+@float64
 @eqx.filter_jit
 def solve_physical(model, xi2, y0, t1, *, ts=None, T_cross=None, tol=Tolerances()):
     """Integrate (T, a2) from t = 0 under constant xi^2 = `xi2`.
@@ -182,6 +185,7 @@ def _log_temperature_rhs(x, y, args):
     return jnp.stack([T / dT, T * da2 / dT])
 
 
+@float64
 @eqx.filter_jit
 def solve_to_temperature(model, xi2, y0, T_cross, *, tol=Tolerances()):
     """Integrate (1.7) + (1.14) under constant xi^2 until T = `T_cross` exactly.
@@ -212,6 +216,7 @@ def solve_to_temperature(model, xi2, y0, T_cross, *, tol=Tolerances()):
     return t_w, a2, ok
 
 
+@float64
 @eqx.filter_jit
 def solve_rescaled(model, y0, ts, *, tol=Tolerances(), forward_mode: bool = False, throw: bool = True):
     """Integrate (beta - 1, a2 - a2_s) of (1.17) from tau = 0 to ts[-1]; returns ys at ts.
@@ -240,6 +245,7 @@ def solve_rescaled(model, y0, ts, *, tol=Tolerances(), forward_mode: bool = Fals
     return sol.ys
 
 
+@float64
 @eqx.filter_jit
 def rescaled_extremum(model, y0, tau_max, *, component: int = 0, tol=Tolerances()):
     """The first extremum of beta (component 0) or of a2 (component 1) under (1.17).

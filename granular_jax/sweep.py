@@ -30,6 +30,7 @@ import traceback
 from dataclasses import dataclass
 
 import numpy as np
+from .precision import float64
 
 __all__ = ["SweepSpec", "run_sweep", "load_sweep", "evaluate_point", "SweepError", "point_id"]
 
@@ -119,6 +120,7 @@ def point_id(point: dict) -> str:
     return hashlib.sha1(json.dumps(_json_safe(point), sort_keys=True).encode()).hexdigest()[:16]
 
 
+@float64
 def evaluate_point(point: dict) -> dict:
     """Run one point; never raises: an error is returned as {"status": "error", ...}."""
     try:
@@ -203,6 +205,7 @@ def _open_folder(folder, spec: SweepSpec):
         _atomic_write(manifest, json.dumps(want, indent=1).encode())
 
 
+@float64
 def run_sweep(spec: SweepSpec, folder: str, *, scheduler: str = "serial", dask_address: str | None = None,
               n_workers: int = 2, progress: bool = True):
     """Run (or resume) a sweep into `folder`; returns the xarray Dataset of all points.

@@ -11,6 +11,7 @@ import math
 
 import jax
 import jax.numpy as jnp
+from .precision import float64
 
 __all__ = [
     "ALPHA_C",
@@ -54,12 +55,14 @@ def _solid_angle_factor(dim: int) -> float:
     return 2.0 * math.pi ** ((dim - 1) / 2) / (dim * math.gamma(dim / 2))
 
 
+@float64
 def zeta0(alpha, dim: int = 2):
     """Cooling coefficient zeta_0, Eq. (1.8), with m = sigma = n = 1."""
     a = _f(alpha)
     return (1 - a**2) * _solid_angle_factor(dim)
 
 
+@float64
 def tau_of_t(t, T_s, alpha, dim: int = 2):
     """Rescaled time (1.18) of a drive with steady temperature T_s: tau = zeta_0 sqrt(T_s) t / 2."""
     import numpy as np
@@ -83,12 +86,14 @@ def _a2s_denominator(a, d):
     return 73 + 56 * d - 24 * d * a - 105 * a + 30 * (1 - a) * a**2
 
 
+@float64
 def a2_steady(alpha, dim: int = 2):
     """Steady excess kurtosis of the white-noise-heated gas, Eq. (1.10)."""
     a = _f(alpha)
     return 16 * (1 - a) * _one_minus_2a2(a) / _a2s_denominator(a, dim)
 
 
+@float64
 def a2_hcs(alpha, dim: int = 2):
     """Excess kurtosis of the homogeneous cooling state, Eq. (eq:a2hcs)."""
     a = _f(alpha)
@@ -96,6 +101,7 @@ def a2_hcs(alpha, dim: int = 2):
     return 16 * (1 - a) * _one_minus_2a2(a) / den
 
 
+@float64
 def steady_temperature(xi, alpha, dim: int = 2):
     """Steady granular temperature T_s(xi), Eq. (1.11) (equivalently (1.9)).
 
@@ -106,6 +112,7 @@ def steady_temperature(xi, alpha, dim: int = 2):
     return (xi**2 / (zeta0(a, dim) * (1 + 3 * a2_steady(a, dim) / 16))) ** (2.0 / 3.0)
 
 
+@float64
 def drive_for_temperature(T_s, alpha, dim: int = 2):
     """Inverse of (1.11): the drive xi whose steady temperature is `T_s`."""
     a = _f(alpha)
@@ -128,6 +135,7 @@ def _B_gmt12_den_reduced(a, d):
     return _B_explicit_den_reduced(a, d) + _one_minus_2a2(a) * extra / _a2s_denominator(a, d)
 
 
+@float64
 def B_explicit(alpha, dim: int = 2):
     """Kurtosis relaxation rate B, explicit rational form of Eq. (eq:B), second line.
 
@@ -138,18 +146,21 @@ def B_explicit(alpha, dim: int = 2):
     return _B_numerator(a, dim) / (16 * (1 - a) * _B_explicit_den_reduced(a, dim))
 
 
+@float64
 def B_gmt12(alpha, dim: int = 2):
     """Kurtosis relaxation rate B of Ref. [GMyT12], Eq. (1.15) (Table I, second row)."""
     a = _f(alpha)
     return _B_numerator(a, dim) / (16 * (1 - a) * _B_gmt12_den_reduced(a, dim))
 
 
+@float64
 def B_ratio(alpha, dim: int = 2):
     """First line of (eq:B): a2_HCS / (a2_HCS - a2_s). 0/0 at alpha_c (NaN there)."""
     h, s = a2_hcs(alpha, dim), a2_steady(alpha, dim)
     return h / (h - s)
 
 
+@float64
 def kurtosis_rate(alpha, dim: int = 2, which: str = "explicit"):
     """zeta_0 * B, finite at alpha = 1 (the elastic relaxation rate of a2).
 
@@ -163,12 +174,14 @@ def kurtosis_rate(alpha, dim: int = 2, which: str = "explicit"):
     return _B_numerator(a, dim) * (1 + a) * _solid_angle_factor(dim) / (16 * den)
 
 
+@float64
 def gamma(B):
     """gamma = 3 / (16 (4B - 3)), Eq. (2.12); positive since B > 3/4."""
     B = _f(B)
     return 3 / (16 * (4 * B - 3))
 
 
+@float64
 def hump_shape(s, B):
     """Shape of the hump h(s) = gamma (e^{-3s} - e^{-4Bs}), Eq. (eq:factorized3).
 
@@ -179,11 +192,13 @@ def hump_shape(s, B):
     return gamma(B) * (jnp.exp(-3 * s) - jnp.exp(-4 * B * s))
 
 
+@float64
 def hump(s, a2_ini, a2_s, B):
     """beta(tau) - 1 to first order in a2_s, Eq. (2.13): (a2_ini - a2_s) h(s)."""
     return (a2_ini - a2_s) * hump_shape(s, B)
 
 
+@float64
 def hump_extremum(a2_ini, a2_s, B):
     """Time and value of the extremum of (2.13).
 
@@ -194,31 +209,37 @@ def hump_extremum(a2_ini, a2_s, B):
     return s_star, hump(s_star, a2_ini, a2_s, B)
 
 
+@float64
 def relative_velocity_moment(n, a2):
     """<v12^n> / <v12^n>_0 = 1 + a2 n (n - 2) / 16, Eq. (eq:moment)."""
     return 1 + a2 * n * (n - 2) / 16
 
 
+@float64
 def long_time_source(s, delta_A2_ini, B):
     """Dominant long-time right-hand side of (2.14): -12 gamma dA2 e^{-3s}, Eq. (2.14bis)."""
     return -12 * gamma(B) * delta_A2_ini * jnp.exp(-3 * jnp.asarray(s))
 
 
+@float64
 def A21_long_time(s, delta_A2_ini, B):
     """A21^h(s) = -64 gamma^2 dA2 e^{-3s}, Eq. (2.15)."""
     return -64 * gamma(B) ** 2 * delta_A2_ini * jnp.exp(-3 * jnp.asarray(s))
 
 
+@float64
 def A2_long_time(s, delta_A2_ini, a2_s, B):
     """A2(s) - 1 ~ a2_s A21^h(s) for s >> 1, Eqs. (2.16)-(2.17)."""
     return a2_s * A21_long_time(s, delta_A2_ini, B)
 
 
+@float64
 def beta_long_time(s, delta_A2_ini, a2_s, B):
     """beta(s) - 1 ~ a2_s gamma dA2 e^{-3s} for s >> 1, Eq. (2.20)."""
     return a2_s * gamma(B) * delta_A2_ini * jnp.exp(-3 * jnp.asarray(s))
 
 
+@float64
 def universal_slope(B):
     """dA2/dbeta at beta = 1 on the universal reference state: -12/(4B-3) = -64 gamma.
 

@@ -211,7 +211,6 @@ def plot_a2_decay(r, path):
     import matplotlib
 
     matplotlib.use("Agg")
-    import jax.numpy as jnp
     import matplotlib.pyplot as plt
 
     from granular_jax.fit import model_a2
@@ -220,12 +219,12 @@ def plot_a2_decay(r, path):
         return
     tau = np.asarray(r["tau"])
     a2, e = np.asarray(r["a2"]), np.asarray(r["a2_err"])
-    fitted = np.asarray(model_a2(jnp.asarray([r["B_fit"], r["a2_steady_fit"]]), jnp.asarray(tau), a2[0]))
+    fitted = np.asarray(model_a2(np.asarray([r["B_fit"], r["a2_steady_fit"]]), np.asarray(tau), a2[0]))
     fig, ax = plt.subplots(figsize=(5.5, 4), layout="constrained")
     ax.errorbar(tau, a2, yerr=e, fmt="o", ms=3, label="DSMC")
     ax.plot(tau, fitted, "-", label=f"(1.17) fit: B = {r['B_fit']:.3f} ± {r['B_fit_err']:.3f}")
     if r.get("B_fit_calibrated_a2s"):
-        fc = np.asarray(model_a2(jnp.asarray([r["B_fit_calibrated_a2s"], r["calibration"]["a2_steady"]]), jnp.asarray(tau), a2[0]))
+        fc = np.asarray(model_a2(np.asarray([r["B_fit_calibrated_a2s"], r["calibration"]["a2_steady"]]), np.asarray(tau), a2[0]))
         ax.plot(tau, fc, "--", label=f"a2_s from the calibration: B = {r['B_fit_calibrated_a2s']:.3f} ± "
                                      f"{r['B_fit_calibrated_a2s_err']:.3f}")
     ax.axhline(r["calibration"]["a2_steady"], ls="--", c="0.5", label=f"calibrated $a_2^s$ = {r['calibration']['a2_steady']:.4f}")

@@ -10,6 +10,6 @@ import tempfile  # noqa: E402
 os.environ.setdefault("JAX_COMPILATION_CACHE_DIR", os.path.join(tempfile.gettempdir(), "granular_jax_test_xla_cache"))
 os.environ.setdefault("JAX_PERSISTENT_CACHE_MIN_COMPILE_TIME_SECS", "0.2")
 
-import jax  # noqa: E402
-
-jax.config.update("jax_enable_x64", True)
+# No global x64 switch here: the package scopes float64 to its own entry points (granular_jax.precision),
+# and the tests run the way a user's process does. A test that builds its own float64 JAX arrays says so
+# with `jax.enable_x64(True)`.

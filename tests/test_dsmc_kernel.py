@@ -13,6 +13,12 @@ from granular_jax.dsmc.validate import check_settings
 
 @pytest.mark.parametrize("d", [2, 3])
 def test_one_collision_conserves_momentum_and_removes_the_energy(d):
+    # float64 kernel arithmetic, requested as a user's own float64 JAX code would (no global switch)
+    with jax.enable_x64(True):
+        _one_collision(d)
+
+
+def _one_collision(d):
     g = np.random.default_rng(3)
     for alpha in (0.0, 0.3, 0.8, 1.0):
         vi, vj = g.standard_normal(d), g.standard_normal(d)

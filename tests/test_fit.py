@@ -63,6 +63,12 @@ def test_noise_free_curve_is_recovered_exactly():
 
 
 def test_grad_of_loss_matches_float64_finite_difference():
+    # our own jax.grad and jnp arrays: float64 requested for them as a user would (no global switch)
+    with jax.enable_x64(True):
+        _grad_of_loss()
+
+
+def _grad_of_loss():
     R = synthetic(0)
     a2, err = R.mean(0), R.std(0, ddof=1) / math.sqrt(R.shape[0])
     args = (jnp.asarray(TAU), jnp.asarray(a2), jnp.asarray(err), float(a2[0]))

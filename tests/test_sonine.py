@@ -83,8 +83,8 @@ def test_near_elastic_curve_against_explicit_solver(alpha):
     taus = np.linspace(0, 2, 21)
     res = run_programme(kovacs_programme("cooling", 0.0, temperature_change=0.01, outputs=tuple(taus), tau_max=2.0), alpha=alpha)
     m = SonineModel.from_alpha(alpha)
-    y0 = jnp.asarray([0.0, res.meta["a2_ini"] - float(m.a2_s)])
-    ref = solve_rescaled(m, y0, jnp.asarray(taus), tol=Tolerances(rtol=1e-12, atol=1e-30, max_steps=400000))
+    y0 = np.array([0.0, res.meta["a2_ini"] - float(m.a2_s)])
+    ref = solve_rescaled(m, y0, taus, tol=Tolerances(rtol=1e-12, atol=1e-30, max_steps=400000))
     scale = np.max(np.abs(np.asarray(ref[:, 0])))
     assert np.max(np.abs(res.beta_minus_1 - np.asarray(ref[:, 0]))) < 1e-6 * scale
 
@@ -101,16 +101,22 @@ def test_no_recompilation_when_alpha_or_window_changes(monkeypatch):
 
     monkeypatch.setattr(sonine, "rescaled_rhs", counting)
     m = SonineModel.from_alpha(0.3)
-    ts = jnp.linspace(0, 2, 11)
-    solve_rescaled(m, jnp.asarray([0.0, 0.05]), ts)
+    ts = np.linspace(0, 2, 11)
+    solve_rescaled(m, np.array([0.0, 0.05]), ts)
     n_first = traces["n"]
     assert n_first > 0
     for a, u in ((0.0, 0.1), (0.8, -0.01), (0.5, 0.02)):
-        solve_rescaled(SonineModel.from_alpha(a), jnp.asarray([0.0, u]), ts)
+        solve_rescaled(SonineModel.from_alpha(a), np.array([0.0, u]), ts)
     assert traces["n"] == n_first  # alpha, B, a2_s and the initial state are array leaves: no retrace
 
 
 def test_steady_point_is_a_fixed_point():
+    # the right-hand sides are kernels: called directly with float64 data, in x64 mode
+    with jax.enable_x64(True):
+        _steady_point_is_a_fixed_point()
+
+
+def _steady_point_is_a_fixed_point():
     for a in (0.0, 0.3, 0.8):
         m = SonineModel.from_alpha(a)
         assert np.allclose(rescaled_rhs(0.0, jnp.zeros(2), m), 0.0, atol=1e-16)
@@ -122,7 +128,7 @@ def test_steady_point_is_a_fixed_point():
 def test_free_cooling_relaxes_to_B_a2s_over_B_minus_1():
     for a in (0.0, 0.3, 0.8):
         m = SonineModel.from_alpha(a)
-        _, y, _, _ = solve_physical(m, 0.0, jnp.asarray([1.0, 0.0]), 1e6)
+        _, y, _, _ = solve_physical(m, 0.0, np.array([1.0, 0.0]), 1e6)
         target = float(m.B * m.a2_s / (m.B - 1))
         assert float(y[1]) == pytest.approx(target, rel=1e-6)
         # within 0.6% of a2_HCS (eq:a2hcs), as the issue states
@@ -132,14 +138,14 @@ def test_free_cooling_relaxes_to_B_a2s_over_B_minus_1():
 def test_2p13_error_shrinks_like_epsilon_squared():
     # Scale a2_s by eps at fixed alpha and A2_ini: (2.13) is first order, so its error is O(eps^2).
     a = 0.3
-    taus = jnp.linspace(0, 3, 61)
+    taus = np.linspace(0, 3, 61)
     errs = []
     for eps in (1.0, 0.5, 0.25, 0.125):
         m = SonineModel.from_alpha(a, a2_s=eps * th.a2_steady(a))
         A2_ini = 2.3
-        ys = solve_rescaled(m, jnp.asarray([0.0, (A2_ini - 1) * m.a2_s]), taus)
+        ys = solve_rescaled(m, np.array([0.0, (A2_ini - 1) * m.a2_s]), taus)
         first_order = th.hump(taus, A2_ini * m.a2_s, m.a2_s, m.B)
-        errs.append(float(jnp.max(jnp.abs(ys[:, 0] - first_order))))
+        errs.append(float(np.max(np.abs(ys[:, 0] - first_order))))
     ratios = [errs[i + 1] / errs[i] for i in range(3)]
     assert all(0.2 < r < 0.3 for r in ratios), ratios  # -> 1/4
 
@@ -240,6 +246,12 @@ def test_alpha_one_with_drive_is_refused():
 
 
 def test_grad_of_hump_extremum_in_alpha_matches_finite_difference():
+    # our own jit and grad through the solves: float64 requested as a user would
+    with jax.enable_x64(True):
+        _grad_of_hump_extremum_in_alpha_matches_finite_difference()
+
+
+def _grad_of_hump_extremum_in_alpha_matches_finite_difference():
     # A tau_w window (duration) under xi1, then the extremum of (1.17) found as an event: all in JAX.
     @jax.jit
     def extremum(alpha, R=0.04, tau_w=0.3):

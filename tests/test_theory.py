@@ -8,6 +8,7 @@ import numpy as np
 import pytest
 
 from granular_jax import theory as th
+from granular_jax.precision import float64
 
 ALPHAS = (0.0, 0.3, 0.8)
 
@@ -25,8 +26,8 @@ def test_values_worked_out_from_the_equations():
     # Fig. 6 caption: a2_HCS / a2_s close to 2.33 at alpha = 0.3.
     assert abs(float(th.a2_hcs(0.3) / th.a2_steady(0.3)) - 2.33) < 0.01
     # Sec. III.A: |a2_s| <= 0.086 over the whole range (its maximum is at alpha = 0).
-    grid = jnp.linspace(0, 1, 1001)
-    assert float(jnp.max(jnp.abs(th.a2_steady(grid)))) == pytest.approx(16 / 185, rel=1e-12)
+    grid = np.linspace(0, 1, 1001)  # numpy in: the theory runs in float64 (granular_jax.precision)
+    assert float(np.max(np.abs(th.a2_steady(grid)))) == pytest.approx(16 / 185, rel=1e-12)
     assert 16 / 185 <= 0.0865
     # zeta0 (1.8): sqrt(pi)(1 - a^2) in d = 2, 4 sqrt(pi)(1 - a^2)/3 in d = 3.
     assert math.isclose(float(th.zeta0(0.3, 2)), math.sqrt(math.pi) * 0.91, rel_tol=1e-12)
@@ -94,6 +95,12 @@ def test_long_time_pieces_are_consistent():
 
 @pytest.mark.parametrize("dtype", [jnp.float32, jnp.float64])
 def test_dtype_is_kept_and_extremes_are_finite(dtype):
+    # JAX arrays of a given dtype (float64 ones exist only in x64 mode, which the user turns on for them)
+    with jax.enable_x64(dtype == jnp.float64):
+        _dtype_kept(dtype)
+
+
+def _dtype_kept(dtype):
     for f in (th.zeta0, th.a2_steady, th.a2_hcs, th.B_explicit, th.B_gmt12, th.kurtosis_rate):
         for a in (0.0, th.ALPHA_C, 0.999):
             out = f(jnp.asarray(a, dtype))
@@ -109,7 +116,7 @@ def test_dtype_is_kept_and_extremes_are_finite(dtype):
 def test_grad_in_alpha_matches_finite_difference():
     f = lambda a: th.hump_extremum(th.a2_hcs(a), th.a2_steady(a), th.B_explicit(a))[1]
     for a in (0.0 + 0.05, 0.3, 0.8):
-        g = float(jax.grad(f)(a))
+        g = float(float64(jax.grad(f))(a))  # our own grad, run in float64 as the package's calls are
         h = 1e-6
         fd = (float(f(a + h)) - float(f(a - h))) / (2 * h)
         assert math.isclose(g, fd, rel_tol=1e-6, abs_tol=1e-12)

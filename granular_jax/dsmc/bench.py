@@ -37,6 +37,7 @@ from ..result import to_json_value
 from .collisions import beta1
 from .runner import Runner
 from .validate import check_settings
+from ..precision import float64
 
 __all__ = ["bench", "register"]
 
@@ -60,6 +61,7 @@ def _peak_memory(devices):
     return int(rss * (1 if sys.platform == "darwin" else 1024)), "process peak RSS (ru_maxrss)"
 
 
+@float64
 def bench(*, alpha=0.3, dim=2, particles=1024, realisations=1000, dtype="float32", seed=0, scheme="lazy",
           collisions=4.0, relax_collisions=4.0, dtau=0.25, chunk=20000, devices=None, group_size=None,
           candidates_per_step=None) -> dict:

@@ -24,6 +24,7 @@ import numpy as np
 
 from .. import theory
 from .runner import Runner
+from ..precision import float64
 
 __all__ = ["calibrate", "CALIBRATION_SEED", "DEFAULTS", "realisations_for_run"]
 
@@ -124,6 +125,7 @@ def _larger_cached(settings, entries):
     return best
 
 
+@float64
 def calibrate(*, alpha, dim, particles, scheme="lazy", dtype="float32", realisations=None, tau=None,
               relax_tau=None, dtau=None, cache=True, progress=None, kick_every=None, at_least=False):
     """Measure c (T_s = c xi^(4/3)) and a2_s for these settings; cached per settings.

@@ -49,6 +49,7 @@ from .calibration import calibrate, progress_bar
 from .ensemble import kovacs_statistics
 from .runner import Runner
 from .validate import check_settings
+from ..precision import float64
 
 __all__ = ["run_programme", "execute", "steady", "cool"]
 
@@ -78,6 +79,7 @@ def _xi2(T_s, c):
     return 0.0 if T_s == 0 else (T_s / c) ** 1.5
 
 
+@float64
 def execute(programme: Programme, runner: Runner, c: float | None, *, record_all=False):
     """Run `programme` on `runner` (already constructed). Returns a list of per-stage records:
     {"name", "T_s", "t", "T" (R, K), "a2" (R, K), "s" (R, K), "gs2" (R, K)} (outputs only)."""
@@ -221,6 +223,7 @@ def _get_calibration(calibration, *, alpha, dim, particles, scheme, dtype, progr
     return dict(calibration)
 
 
+@float64
 def run_programme(programme: Programme, *, alpha, dim, particles, realisations, key_seed=0, dtype="float32",
                   scheme="lazy", calibration=None, calibration_realisations=None, calibration_tau=None,
                   chunk=20000, progress=None, out=None, n_boot=100, first_realisation=0,
@@ -366,6 +369,7 @@ def kovacs_result(final, programme, runner, cal, *, n_boot=100, wall=None, compl
                         beta_minus_1_err=b_err, a2_err=a2e, A2_ini_err=A2_ini_err, T=Tm, meta=meta)
 
 
+@float64
 def steady(*, alpha, dim, particles, realisations, seed=0, dtype="float32", scheme="lazy", tau=20.0,
            relax_tau=5.0, dtau=0.25, progress=None, chunk=20000, kick_every=None) -> dict:
     """Heated steady state: a2, a2_err, T, T_err with T in units of T_s of (1.11) (measured over `tau`
@@ -405,6 +409,7 @@ def steady(*, alpha, dim, particles, realisations, seed=0, dtype="float32", sche
     }
 
 
+@float64
 def cool(*, alpha, dim, particles, realisations, seed=0, dtype="float32", s_relax=None, s_measure=None,
          dlnT=0.1, progress=None, chunk=20000) -> dict:
     """Free cooling from a Maxwellian at T = 1 (xi = 0): Haff's law and the homogeneous cooling state.

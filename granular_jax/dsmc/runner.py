@@ -22,6 +22,7 @@ from .collisions import beta1
 from .initial import generator, maxwellian, sonine_or_gamma
 from .state import Config, new_ensemble
 from ..cores import default_devices
+from ..precision import float64
 from .thermostat import kick_every as paper_kick_every
 
 __all__ = ["Runner"]
@@ -35,6 +36,7 @@ _G_MAX0 = 7.0  # initial majorant in units of sqrt(T): violations are then rare 
 class Runner:
     """An ensemble of `realisations` systems of `particles` particles, stepped on the host's command."""
 
+    @float64
     def __init__(self, *, alpha, dim, particles, realisations, seed=0, dtype="float32", scheme="lazy",
                  chunk=20000, progress=None, first_realisation=0, devices=None, kick_every=None, group_size=None,
                  adapt_majorant=True, candidates_per_step=None):
@@ -52,8 +54,6 @@ class Runner:
         keeps it fixed until the next synchronisation). `candidates_per_step`: K, the block of candidates
         each realisation draws per loop iteration (default `default_block(N)`); every K gives the same
         candidate sequence and outcomes as K = 1 (engine._step)."""
-        if dtype == "float64" and not jax.config.jax_enable_x64:
-            jax.config.update("jax_enable_x64", True)
         self.alpha = float(alpha)
         self.dim = int(dim)
         self.N = int(particles)
@@ -129,6 +129,7 @@ class Runner:
 
     # --- initial states -------------------------------------------------------------
 
+    @float64
     def init_velocities(self, kind="maxwellian", T=1.0, a2=0.0, velocities=None):
         N, d = self.N, self.dim
         if velocities is not None:
@@ -157,6 +158,7 @@ class Runner:
 
     # --- drive and clocks ------------------------------------------------------------
 
+    @float64
     def set_drive(self, xi2):
         if not (xi2 >= 0 and math.isfinite(xi2)):
             raise ValueError(f"drive xi^2 must be finite and >= 0, got {xi2}")
@@ -171,12 +173,14 @@ class Runner:
     def _xi2_int(self):
         return jnp.asarray(self._pad(self.xi2 / self.scale**3), self.np_dtype)
 
+    @float64
     def start_stage(self):
         self.t0 = np.zeros(self.R)
         s = self.state
         zi = jnp.zeros((self.Rp,), jnp.int32)
         self.state = self._place(engine.eqx_replace(s, n_acc=zi, n_cand=zi, done=self._idle()))
 
+    @float64
     def run_until(self, t_target, *, crossing=0, T_cross=None, n_stop=None, bar=None):
         """Advance every realisation to stage-relative physical time `t_target` (scalar or (R,)),
         or, with crossing = -1/+1, until its T falls below / rises above `T_cross`, or, with `n_stop`
@@ -205,6 +209,7 @@ class Runner:
         finally:
             self.candidates += self.counts()[0] - c0  # real candidates (idle slots and padding not counted)
 
+    @float64
     def sync(self, t_sync=None, extra_var=None, crossing=0):
         """Synchronise at stage-relative physical `t_sync` (None: at each realisation's crossing).
 
@@ -231,32 +236,39 @@ class Runner:
         self.a2 = np.asarray(a2, float)[:R]
         return {"T": T, "a2": self.a2, "n_acc": n_acc, "gs2": gs2, "t": self.t0.copy()}
 
+    @float64
     def accepted(self):
         """(R,) accepted collisions since the stage start."""
         return np.asarray(self.state.n_acc)[: self.R]
 
+    @float64
     def clear_stops(self):
         """Let realisations stopped at a collision count (`run_until(n_stop=...)`) run on."""
         self.state = self._place(engine.eqx_replace(self.state, done=self._idle()))
 
+    @float64
     def rescale_to(self, T):
         """Velocities rescaled so that every realisation's T is exactly `T` (right after a sync)."""
         self.scale = self.scale * np.sqrt(T / self.T)
         self.T = np.full(self.R, float(T))
 
+    @float64
     def majorant_adaptations(self):
         """Adaptations of the majorant to the tracked T in crossing stages, summed over realisations."""
         return int(np.sum(np.asarray(self.state.n_adapt)[: self.R]))
 
+    @float64
     def majorant_violations(self):
         return int(np.sum(np.asarray(self.state.n_viol)[: self.R]))
 
+    @float64
     def counts(self):
         """(candidates, accepted collisions) since the stage start, summed over the realisations (int)."""
         s = self.state
         return (int(np.sum(np.asarray(s.n_cand, np.int64)[: self.R])),
                 int(np.sum(np.asarray(s.n_acc, np.int64)[: self.R])))
 
+    @float64
     def velocities(self):
         return np.asarray(self.state.v, float)[: self.R] * self.scale[:, None, None]
 

@@ -1,0 +1,92 @@
+"""Importing the package changes no JAX configuration; its entry points compute in float64 regardless.
+
+Run in fresh subprocesses (a pytest session may have imported JAX in any mode): the state a user's process
+is in after `import granular_jax`.
+"""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+
+def _py(code):
+    p = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=300)
+    assert p.returncode == 0, p.stderr[-3000:]
+    return p.stdout.strip().splitlines()[-1]
+
+
+def test_import_leaves_x64_off_and_user_float32_code_unchanged():
+    out = _py("import jax, jax.numpy as jnp, granular_jax, granular_jax.dsmc, granular_jax.dsmc.run, granular_jax.fit;"
+              "import granular_jax.figures, granular_jax.sweep, granular_jax.cli;"
+              "print(jax.config.jax_enable_x64, jnp.ones(3).dtype, jnp.asarray(0.1).dtype)")
+    assert out == "False float32 float32"
+
+
+def test_theory_and_sonine_give_float64_without_a_global_switch():
+    """The first-Sonine a2_s of (1.10) in float64 (against its exact value from numpy), and the Sonine ODE
+    (1.17) integrated in float64 (a float32 solve would agree to ~1e-7 only); x64 is still off afterwards."""
+    code = r'''
+import json, jax, numpy as np
+from granular_jax import theory, sonine
+a = 0.3; d = 2
+x = theory.a2_steady(a, d)
+# (1.10) written out in numpy float64
+ref = 16 * (1 - a) * (1 - 2 * a * a) / (73 + 56 * d - 24 * d * a - 105 * a + 30 * (1 - a) * a * a)
+m = sonine.SonineModel.from_alpha(a, d)
+ts = np.linspace(0.0, 2.0, 5)
+sol = sonine.solve_rescaled(m, np.array([1.5, 0.0]), ts)
+print(json.dumps(dict(x64_after=bool(jax.config.jax_enable_x64), dtype=str(np.asarray(x).dtype), x=float(x), ref=ref,
+    sol_dtype=str(np.asarray(sol).dtype), model_dtype=str(np.asarray(m.zeta0).dtype), kind=type(x).__name__)))
+'''
+    r = json.loads(_py(code))
+    assert r["x64_after"] is False
+    assert r["dtype"] == "float64" and r["kind"] == "ndarray"
+    assert r["x"] == pytest.approx(r["ref"], rel=1e-14)
+    assert r["sol_dtype"] == "float64" and r["model_dtype"] == "float64"
+
+
+def test_float64_dsmc_runs_in_float64_without_a_global_switch():
+    code = r'''
+import json, jax, numpy as np
+from granular_jax.dsmc.run import steady
+r = steady(alpha=0.5, dim=2, particles=32, realisations=4, tau=0.5, relax_tau=0.5, dtype="float64")
+from granular_jax.dsmc.runner import Runner
+R = Runner(alpha=0.5, dim=2, particles=16, realisations=2, dtype="float64")
+R.init_velocities()
+print(json.dumps(dict(x64=bool(jax.config.jax_enable_x64), state=str(R.state.vs.dtype), v=str(np.asarray(R.velocities()).dtype))))
+'''
+    r = json.loads(_py(code))
+    assert r == {"x64": False, "state": "float64", "v": "float64"}
+
+
+def test_float64_rules():
+    """Inside the user's own trace (x64 off) the function runs in the user's precision; in x64 mode it is
+    called as it is; otherwise the result comes back as numpy float64."""
+    import jax
+    import jax.numpy as jnp
+
+    from granular_jax import theory
+    from granular_jax.precision import float64, x64_enabled
+
+    assert not x64_enabled()
+    host = theory.zeta0(0.3, 2)
+    assert isinstance(host, np.ndarray) and host.dtype == np.float64
+    traced = jax.jit(lambda a: theory.zeta0(a, 2))(jnp.float32(0.3))
+    assert traced.dtype == jnp.float32
+    np.testing.assert_allclose(np.asarray(traced), host, rtol=1e-6)
+    with jax.enable_x64(True):
+        inside = theory.zeta0(0.3, 2)
+        assert isinstance(inside, jax.Array) and inside.dtype == jnp.float64
+
+    @float64
+    def pair():
+        return {"a": jnp.asarray(1.0) / 3, "n": 3}
+
+    out = pair()
+    assert out["n"] == 3 and isinstance(out["a"], np.ndarray) and out["a"].dtype == np.float64
+    assert not x64_enabled()
