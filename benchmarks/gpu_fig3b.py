@@ -139,13 +139,13 @@ def main(argv=None):
         setup["s"] += time.perf_counter() - s
 
     r.init_velocities = timed_init
-    from granular_jax.dsmc.engine import TRACE_COUNT
+    from granular_jax.dsmc.engine import trace_counts
 
-    traces0 = sum(TRACE_COUNT.values())
+    traces0 = sum(trace_counts().values())
     t0 = time.perf_counter()
     records = execute(prog, r, cal["c"])
     run_s = time.perf_counter() - t0 - (setup["s"] - t_r)
-    traces_during_run = sum(TRACE_COUNT.values()) - traces0  # > 0: run_s includes a compilation
+    traces_during_run = sum(trace_counts().values()) - traces0  # > 0: run_s includes a compilation
     res = kovacs_result(records[-1], prog, r, cal, n_boot=100)
     ex = res.extremum
     sn = abs(ex["beta_minus_1"]) / ex["beta_minus_1_err"] if ex.get("beta_minus_1_err") else None

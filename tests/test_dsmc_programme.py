@@ -85,11 +85,12 @@ def test_changing_alpha_xi_or_seed_does_not_retrace():
         r.sync(0.2)
 
     go(0.3, 1.0, 0)
-    n_adv, n_sync = engine.TRACE_COUNT["advance"], engine.TRACE_COUNT["synchronise"]
+    n_adv, n_sync = engine.trace_counts()["advance"], engine.trace_counts()["synchronise"]
+    assert n_adv >= 1 and n_sync >= 1  # the counter does count
     go(0.5, 2.0, 1)
     go(0.9, 0.3, 7)
-    assert engine.TRACE_COUNT["advance"] == n_adv
-    assert engine.TRACE_COUNT["synchronise"] == n_sync
+    assert engine.trace_counts()["advance"] == n_adv
+    assert engine.trace_counts()["synchronise"] == n_sync
 
 
 def test_save_load_and_saved_state(tmp_path):
@@ -270,3 +271,22 @@ def test_extremum_fit_outside_the_grid_or_at_its_bound_gives_none():
     ex = res.extremum
     assert ex["tau"] is None and ex["beta_minus_1"] is None and ex["beta_minus_1_err"] is None
     assert ex["fit_status"] in ("at bound", "outside grid")
+
+
+def test_a_wrapping_candidate_counter_is_an_error_not_a_repeated_stream():
+    """rng.py's uint32 counter: a realisation 2^32 candidates in would reuse its random words; the loop
+    checks for the wrap (eqx.error_if) and raises, naming the cause."""
+    import equinox as eqx
+    import jax
+    import jax.numpy as jnp
+
+    r = Runner(alpha=0.3, dim=2, particles=16, realisations=3, seed=0, progress=False, devices=jax.devices()[:1])
+    r.init_velocities()
+    r.set_drive(1.0)
+    r.start_stage()
+    r.run_until(0.05)  # far from the wrap: fine
+    near = jnp.full_like(r.state.counter, 2**32 - 5)
+    r.state = eqx.tree_at(lambda s: s.counter, r.state, near)
+    with pytest.raises(Exception, match="counter wrapped"):
+        r.run_until(0.5)
+        jax.block_until_ready(r.state.counter)

@@ -22,6 +22,7 @@ from __future__ import annotations
 
 import functools
 
+import equinox as eqx
 import jax
 import jax.numpy as jnp
 
@@ -29,10 +30,10 @@ from . import rng, thermostat
 from .collisions import beta1, collide, energy_loss, impact_direction
 from .state import Config, Ensemble
 
-__all__ = ["advance", "synchronise", "sharded", "TRACE_COUNT"]
+__all__ = ["advance", "synchronise", "sharded", "trace_counts"]
 
-# Incremented each time `advance` is traced: the compile-count test reads it.
-TRACE_COUNT = {"advance": 0, "synchronise": 0}
+_WRAP_MESSAGE = ("a realisation's uint32 candidate counter wrapped past 2^32 (its random stream would repeat): "
+                 "run fewer candidates per realisation, e.g. shorter stages or more particles (dsmc/rng.py)")
 
 _RAISE = 1.1
 _ADAPT_BAND = 0.9  # crossing stages: g_max rescaled with sqrt(T) once sqrt(T) has moved by 10%
@@ -250,6 +251,17 @@ def _advance_group(state: Ensemble, alpha, xi2, target, T_cross, n_stop, max_ite
     return state, it, active_any(state)
 
 
+def trace_counts() -> dict:
+    """How many times the candidate loop and the synchronisation have been traced (compiled) in this process."""
+    return {"advance": eqx.debug.get_num_traces(_advance), "synchronise": eqx.debug.get_num_traces(_synchronise)}
+
+
+def _counter_wrapped(before, after):
+    """The uint32 counter wrapped during one call (a call draws far fewer than 2^32 candidates)."""
+    return jnp.any(after < before)
+
+
+@eqx.debug.assert_max_traces(max_traces=None)  # counts traces only: trace_counts()
 def _advance(state: Ensemble, alpha, xi2, target, T_cross, n_stop, max_iter, cfg: Config, groups: int = 1):
     """The candidate loop over `groups` consecutive blocks of realisations, one block after the other.
 
@@ -258,11 +270,12 @@ def _advance(state: Ensemble, alpha, xi2, target, T_cross, n_stop, max_iter, cfg
     every iteration). Realisations never interact, so the blocking changes no trajectory.
     Returns (state, iterations per group (groups,), any realisation still active).
     """
-    TRACE_COUNT["advance"] += 1
     dt = state.vs.dtype
     alpha = jnp.asarray(alpha, dt)
+    counter0 = state.counter
     if groups == 1:
         state, it, more = _advance_group(state, alpha, xi2, target, T_cross, n_stop, max_iter, cfg)
+        state = eqx.error_if(state, _counter_wrapped(counter0, state.counter), _WRAP_MESSAGE)
         return state, it[None], more
 
     def split(x):
@@ -275,6 +288,7 @@ def _advance(state: Ensemble, alpha, xi2, target, T_cross, n_stop, max_iter, cfg
     per = (state, xi2, target, T_cross, n_stop)
     state, it, more = jax.lax.map(one, jax.tree_util.tree_map(split, per))
     state = jax.tree_util.tree_map(lambda x: x.reshape((-1,) + x.shape[2:]), state)
+    state = eqx.error_if(state, _counter_wrapped(counter0, state.counter), _WRAP_MESSAGE)
     return state, it, jnp.any(more)
 
 
@@ -296,6 +310,7 @@ def synchronise(state: Ensemble, xi2, t_sync, extra_var, *, cfg: Config):
     return _synchronise(state, xi2, t_sync, extra_var, cfg)
 
 
+@eqx.debug.assert_max_traces(max_traces=None)  # counts traces only: trace_counts()
 def _synchronise(state: Ensemble, xi2, t_sync, extra_var, cfg: Config):
     """Bring every particle to internal time `t_sync` (R,), remove the centre-of-mass velocity,
     and renormalise so that the internal temperature is 1; the clock restarts at t_sync = 0.
@@ -304,7 +319,6 @@ def _synchronise(state: Ensemble, xi2, t_sync, extra_var, cfg: Config):
     Returns (state, lam, T_int, m4_ratio) with lam the velocity factor applied
     (physical scale must be divided by lam) and T_int, a2 measured before renormalising.
     """
-    TRACE_COUNT["synchronise"] += 1
     R, N, d1 = state.vs.shape
     d = d1 - 1
     if cfg.noise:
