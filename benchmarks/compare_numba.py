@@ -49,12 +49,20 @@ def main(argv=None):
     p.add_argument("--dtype", default="float32", help="engine dtype (the peer is float64)")
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--quick", action="store_true", help="N=256, 32 realisations, 4 + 2 collisions per particle")
-    p.add_argument("--peer-loop", choices=["careful", "reference", "both"], default=None,
-                   help="the peer's loop (default careful, or reference with --peer-scheme uniform alone; "
-                        "both: careful and reference in one invocation)")
-    p.add_argument("--peer-scheme", choices=["weighted", "uniform"], default="weighted",
-                   help="the reference loop's collision scheme (default weighted: the engine's; "
-                        "the careful loop runs weighted only)")
+    p.add_argument(
+        "--peer-loop",
+        choices=["careful", "reference", "both"],
+        default=None,
+        help="the peer's loop (default careful, or reference with --peer-scheme uniform alone; "
+        "both: careful and reference in one invocation)",
+    )
+    p.add_argument(
+        "--peer-scheme",
+        choices=["weighted", "uniform"],
+        default="weighted",
+        help="the reference loop's collision scheme (default weighted: the engine's; "
+        "the careful loop runs weighted only)",
+    )
     p.add_argument("--json", action="store_true")
     a = p.parse_args(argv)
     import granular_jax
@@ -65,8 +73,10 @@ def main(argv=None):
     if a.peer_loop is None:
         a.peer_loop = "reference" if a.peer_scheme == "uniform" else "careful"
     if a.peer_loop == "careful" and a.peer_scheme != "weighted":
-        p.error("the careful peer loop runs the engine's scheme (weighted); "
-                "use --peer-loop reference (or both) for --peer-scheme uniform")
+        p.error(
+            "the careful peer loop runs the engine's scheme (weighted); "
+            "use --peer-loop reference (or both) for --peer-scheme uniform"
+        )
 
     from numba_peer import run_peer
 
@@ -74,32 +84,91 @@ def main(argv=None):
 
     load0 = os.getloadavg()[0]
     t0 = time.perf_counter()
-    j = bench(alpha=a.alpha, dim=a.dim, particles=a.particles, realisations=a.realisations, dtype=a.dtype,
-              seed=a.seed, collisions=a.collisions, relax_collisions=a.relax)
+    j = bench(
+        alpha=a.alpha,
+        dim=a.dim,
+        particles=a.particles,
+        realisations=a.realisations,
+        dtype=a.dtype,
+        seed=a.seed,
+        collisions=a.collisions,
+        relax_collisions=a.relax,
+    )
     j["total_wall_s"] = time.perf_counter() - t0
 
     def peer(loop):
         t0 = time.perf_counter()
-        r = run_peer(alpha=a.alpha, dim=a.dim, particles=a.particles, realisations=a.realisations, xi=1.0,
-                     n_collisions_per_particle=a.collisions, seed=a.seed, relax_collisions_per_particle=a.relax,
-                     scheme="weighted" if loop == "careful" else a.peer_scheme, loop=loop)
+        r = run_peer(
+            alpha=a.alpha,
+            dim=a.dim,
+            particles=a.particles,
+            realisations=a.realisations,
+            xi=1.0,
+            n_collisions_per_particle=a.collisions,
+            seed=a.seed,
+            relax_collisions_per_particle=a.relax,
+            scheme="weighted" if loop == "careful" else a.peer_scheme,
+            loop=loop,
+        )
         r["total_wall_s"] = time.perf_counter() - t0
         return r
 
-    peer_keys = ("collisions_per_s", "candidates_per_s", "seconds", "cpu_seconds", "collisions_per_cpu_s",
-                 "acceptance", "a2", "a2_err", "accepted", "threads", "total_wall_s", "loop", "scheme",
-                 "majorant_violations", "T_mean", "T_err", "T_theory", "load_avg")
+    peer_keys = (
+        "collisions_per_s",
+        "candidates_per_s",
+        "seconds",
+        "cpu_seconds",
+        "collisions_per_cpu_s",
+        "acceptance",
+        "a2",
+        "a2_err",
+        "accepted",
+        "threads",
+        "total_wall_s",
+        "loop",
+        "scheme",
+        "majorant_violations",
+        "T_mean",
+        "T_err",
+        "T_theory",
+        "load_avg",
+    )
     n = peer("reference" if a.peer_loop == "reference" else "careful")
     nref = peer("reference") if a.peer_loop == "both" else None
     peer_scheme = n["scheme"]
     out = {
-        "settings": {"alpha": a.alpha, "dim": a.dim, "particles": a.particles, "realisations": a.realisations,
-                     "collisions": a.collisions, "relax": a.relax, "engine_dtype": a.dtype, "seed": a.seed,
-                     "peer_scheme": peer_scheme, "peer_loop": a.peer_loop,
-                     "cpus": os.cpu_count(), "load_before": load0, "load_after": os.getloadavg()[0]},
-        "jax": {k: j[k] for k in ("collisions_per_s", "candidates_per_s", "seconds", "cpu_seconds", "compile_seconds",
-                                  "collisions_per_cpu_s", "acceptance", "a2", "a2_err", "collisions",
-                                  "total_wall_s", "peak_memory_bytes")},
+        "settings": {
+            "alpha": a.alpha,
+            "dim": a.dim,
+            "particles": a.particles,
+            "realisations": a.realisations,
+            "collisions": a.collisions,
+            "relax": a.relax,
+            "engine_dtype": a.dtype,
+            "seed": a.seed,
+            "peer_scheme": peer_scheme,
+            "peer_loop": a.peer_loop,
+            "cpus": os.cpu_count(),
+            "load_before": load0,
+            "load_after": os.getloadavg()[0],
+        },
+        "jax": {
+            k: j[k]
+            for k in (
+                "collisions_per_s",
+                "candidates_per_s",
+                "seconds",
+                "cpu_seconds",
+                "compile_seconds",
+                "collisions_per_cpu_s",
+                "acceptance",
+                "a2",
+                "a2_err",
+                "collisions",
+                "total_wall_s",
+                "peak_memory_bytes",
+            )
+        },
         "numba": {k: n[k] for k in peer_keys},
     }
     out["ratio_collisions_per_s"] = j["collisions_per_s"] / n["collisions_per_s"]
@@ -112,35 +181,46 @@ def main(argv=None):
         print(json.dumps(out))
         return out
     s = out["settings"]
-    print(f"heated steady state, d={a.dim}, alpha={a.alpha}, N={a.particles}, {a.realisations} realisations, "
-          f"{a.relax:g} + {a.collisions:g} collisions/particle; {s['cpus']} CPUs, load "
-          f"{s['load_before']:.2f} -> {s['load_after']:.2f}; peer loop {n['loop']} ({peer_scheme}), "
-          f"{n['threads']} threads")
+    print(
+        f"heated steady state, d={a.dim}, alpha={a.alpha}, N={a.particles}, {a.realisations} realisations, "
+        f"{a.relax:g} + {a.collisions:g} collisions/particle; {s['cpus']} CPUs, load "
+        f"{s['load_before']:.2f} -> {s['load_after']:.2f}; peer loop {n['loop']} ({peer_scheme}), "
+        f"{n['threads']} threads"
+    )
     peers = [n] if nref is None else [n, nref]
 
     def row(label, engine, fmt):
         return (label, engine, *(fmt(r) for r in peers))
 
-    rows = [row("", "JAX engine", lambda r: f"numba peer ({r['loop']}, {r['scheme']})"),
-            row("accepted collisions/s", f"{j['collisions_per_s']:.3e}", lambda r: f"{r['collisions_per_s']:.3e}"),
-            row("candidates/s", f"{j['candidates_per_s']:.3e}", lambda r: f"{r['candidates_per_s']:.3e}"),
-            row("acceptance", f"{j['acceptance']:.3f}", lambda r: f"{r['acceptance']:.3f}"),
-            row("collisions/CPU-s", f"{j['collisions_per_cpu_s']:.3e}", lambda r: f"{r['collisions_per_cpu_s']:.3e}"),
-            row("timed wall / CPU s", f"{j['seconds']:.2f} / {j['cpu_seconds']:.2f}",
-                lambda r: f"{r['seconds']:.2f} / {r['cpu_seconds']:.2f}"),
-            row("compile s", f"{j['compile_seconds']:.2f}", lambda r: "(excluded)"),
-            row("a2_s", f"{j['a2']:.5f} +- {j['a2_err']:.5f}", lambda r: f"{r['a2']:.5f} +- {r['a2_err']:.5f}"),
-            row("majorant violations", f"{j.get('majorant_violations')}", lambda r: f"{r['majorant_violations']:.0f}"),
-            row("load after", "", lambda r: f"{r['load_avg']:.2f}"),
-            row("total wall s", f"{j['total_wall_s']:.1f}", lambda r: f"{r['total_wall_s']:.1f}")]
+    rows = [
+        row("", "JAX engine", lambda r: f"numba peer ({r['loop']}, {r['scheme']})"),
+        row("accepted collisions/s", f"{j['collisions_per_s']:.3e}", lambda r: f"{r['collisions_per_s']:.3e}"),
+        row("candidates/s", f"{j['candidates_per_s']:.3e}", lambda r: f"{r['candidates_per_s']:.3e}"),
+        row("acceptance", f"{j['acceptance']:.3f}", lambda r: f"{r['acceptance']:.3f}"),
+        row("collisions/CPU-s", f"{j['collisions_per_cpu_s']:.3e}", lambda r: f"{r['collisions_per_cpu_s']:.3e}"),
+        row(
+            "timed wall / CPU s",
+            f"{j['seconds']:.2f} / {j['cpu_seconds']:.2f}",
+            lambda r: f"{r['seconds']:.2f} / {r['cpu_seconds']:.2f}",
+        ),
+        row("compile s", f"{j['compile_seconds']:.2f}", lambda r: "(excluded)"),
+        row("a2_s", f"{j['a2']:.5f} +- {j['a2_err']:.5f}", lambda r: f"{r['a2']:.5f} +- {r['a2_err']:.5f}"),
+        row("majorant violations", f"{j.get('majorant_violations')}", lambda r: f"{r['majorant_violations']:.0f}"),
+        row("load after", "", lambda r: f"{r['load_avg']:.2f}"),
+        row("total wall s", f"{j['total_wall_s']:.1f}", lambda r: f"{r['total_wall_s']:.1f}"),
+    ]
     w = [max(len(r[i]) for r in rows) for i in range(len(rows[0]))]
     for r in rows:
         print("  ".join(x.ljust(w[i]) for i, x in enumerate(r)))
-    print(f"ratio JAX / numba ({n['loop']}): {out['ratio_collisions_per_s']:.2f} (wall), "
-          f"{out['ratio_collisions_per_cpu_s']:.2f} (CPU)")
+    print(
+        f"ratio JAX / numba ({n['loop']}): {out['ratio_collisions_per_s']:.2f} (wall), "
+        f"{out['ratio_collisions_per_cpu_s']:.2f} (CPU)"
+    )
     if nref is not None:
-        print(f"ratio careful / reference peer: {out['ratio_careful_over_reference_per_s']:.2f} (wall), "
-              f"{out['ratio_careful_over_reference_per_cpu_s']:.2f} (CPU)")
+        print(
+            f"ratio careful / reference peer: {out['ratio_careful_over_reference_per_s']:.2f} (wall), "
+            f"{out['ratio_careful_over_reference_per_cpu_s']:.2f} (CPU)"
+        )
     return out
 
 

@@ -35,8 +35,16 @@ def main():
     granular_jax.use_all_cores()  # one CPU device per core (before any JAX computation)
     if a.quick:
         a.particles, a.realisations, a.collisions = 128, 64, 1.0
-    r = Runner(alpha=a.alpha, dim=a.dim, particles=a.particles, realisations=a.realisations, seed=0,
-               dtype=a.dtype, scheme=a.scheme, progress=False)
+    r = Runner(
+        alpha=a.alpha,
+        dim=a.dim,
+        particles=a.particles,
+        realisations=a.realisations,
+        seed=0,
+        dtype=a.dtype,
+        scheme=a.scheme,
+        progress=False,
+    )
     Ts = float(theory.steady_temperature(1.0, a.alpha, a.dim))
     nu = 2 * np.pi ** ((a.dim - 1) / 2) * np.sqrt(Ts) / __import__("math").gamma(a.dim / 2)
     r.init_velocities("maxwellian", T=Ts)
@@ -51,8 +59,13 @@ def main():
     wall = time.perf_counter() - t0
     n1 = int(np.sum(np.asarray(r.state.n_acc)))
     out = {
-        "particles": a.particles, "realisations": a.realisations, "alpha": a.alpha, "dim": a.dim,
-        "scheme": a.scheme, "dtype": a.dtype, "wall_s": wall,
+        "particles": a.particles,
+        "realisations": a.realisations,
+        "alpha": a.alpha,
+        "dim": a.dim,
+        "scheme": a.scheme,
+        "dtype": a.dtype,
+        "wall_s": wall,
         "candidates_per_s": (r.candidates - c0) / wall,
         "accepted_per_s": (n1 - n0) / wall,
         "acceptance": (n1 - n0) / max(1, r.candidates - c0),

@@ -32,9 +32,32 @@ def main(argv=None):
     p.add_argument("--realisations", type=int, default=16384)
     p.add_argument("--json", action="store_true")
     a = p.parse_args(argv)
-    cmd = [sys.executable, "-m", "granular_jax", "kovacs", "--alpha", "0.3", "--engine", "dsmc", "--protocol",
-           "cooling", "--temperature-ratio", "0", "--temperature-change", "0.01", "--particles", str(a.particles),
-           "--realisations", str(a.realisations), "--tau-max", "1", "--outputs", "41", "--json", "--no-progress"]
+    cmd = [
+        sys.executable,
+        "-m",
+        "granular_jax",
+        "kovacs",
+        "--alpha",
+        "0.3",
+        "--engine",
+        "dsmc",
+        "--protocol",
+        "cooling",
+        "--temperature-ratio",
+        "0",
+        "--temperature-change",
+        "0.01",
+        "--particles",
+        str(a.particles),
+        "--realisations",
+        str(a.realisations),
+        "--tau-max",
+        "1",
+        "--outputs",
+        "41",
+        "--json",
+        "--no-progress",
+    ]
     with tempfile.TemporaryDirectory() as cache:
         env = dict(os.environ, GRANULAR_JAX_CACHE=cache)
         env.pop("XLA_FLAGS", None)  # the defaults a new user gets
@@ -73,8 +96,10 @@ def main(argv=None):
     print(f"  wall (fresh process, empty calibration cache)  {wall:.1f} s")
     print(f"  extremum  tau = {ext['tau']:.3f}   beta - 1 = {b:.3e} +- {be:.2e}   S/N = {res['signal_to_noise']:.1f}")
     print(f"  calibration c_err/(2c) = {cal_part:.2e}  (run's own error {res['run_error_without_calibration']:.2e})")
-    print(f"  majorant violations {res['majorant_violations']}; load {load0[0]:.2f} -> {load1[0]:.2f} "
-          f"on {res['cpus']} CPUs")
+    print(
+        f"  majorant violations {res['majorant_violations']}; load {load0[0]:.2f} -> {load1[0]:.2f} "
+        f"on {res['cpus']} CPUs"
+    )
     return res
 
 

@@ -1,10 +1,10 @@
 """Speed against accuracy (issue 5): the error each knob causes against what it costs.
 
-    python benchmarks/frontier.py                         # measure (~8 min on 2 cores), tables, docs/figures/frontier_*.png
-    python benchmarks/frontier.py --quick                 # tiny sizes, ~20 s; no figures unless --plots DIR
-    python benchmarks/frontier.py --json FILE             # also keep every number (default run: benchmarks/results/frontier.json)
-    python benchmarks/frontier.py --from-json FILE        # redraw the figures and tables from a saved run, no measurement
-    python benchmarks/frontier.py --sections N,ode        # only some knobs (N, R, dtype, scheme, dtau, ode)
+    python benchmarks/frontier.py                   # measure (~8 min on 2 cores), tables, docs/figures/frontier_*.png
+    python benchmarks/frontier.py --quick           # tiny sizes, ~20 s; no figures unless --plots DIR
+    python benchmarks/frontier.py --json FILE       # also keep every number (default: benchmarks/results/frontier.json)
+    python benchmarks/frontier.py --from-json FILE  # redraw the figures and tables from a saved run, no measurement
+    python benchmarks/frontier.py --sections N,ode  # only some knobs (N, R, dtype, scheme, dtau, ode)
     python benchmarks/frontier.py --sections N,R,dtype,scheme,dtau --update benchmarks/results/frontier.json
 
 DSMC knobs (heated steady state, alpha = 0.3, d = 2, around the package defaults N = 256, R = 256, float32,
@@ -61,26 +61,49 @@ ALPHA, DIM = 0.3, 2
 SECTIONS = ("N", "R", "dtype", "scheme", "dtau", "ode")
 
 DEFAULT = {
-    "base": {"particles": 256, "realisations": 256, "dtype": "float32", "scheme": "lazy", "collisions": 40.0,
-             "relax": 10.0, "dtau": 0.25},
-    "N_work": 65536, "N_values": [64, 128, 256, 512, 1024, 2048],
+    "base": {
+        "particles": 256,
+        "realisations": 256,
+        "dtype": "float32",
+        "scheme": "lazy",
+        "collisions": 40.0,
+        "relax": 10.0,
+        "dtau": 0.25,
+    },
+    "N_work": 65536,
+    "N_values": [64, 128, 256, 512, 1024, 2048],
     "R_values": [16, 64, 256, 1024, 2048],
-    "M_realisations": 64, "M_values": [10.0, 40.0, 160.0],
+    "M_realisations": 64,
+    "M_values": [10.0, 40.0, 160.0],
     "default_calibration": True,
     "scheme_sizes": [[256, 2048], [1024, 512]],
     "dtau_values": [0.05, 0.25, 1.0],
-    "ode_grid": {"Tsit5": [1e-3, 1e-4, 1e-6, 1e-8, 1e-10, 1e-12], "Dopri5": [1e-4, 1e-7, 1e-10],
-                 "Dopri8": [1e-4, 1e-7, 1e-10], "Bosh3": [1e-4, 1e-7, 1e-10], "Kvaerno5": [1e-4, 1e-7, 1e-10]},
+    "ode_grid": {
+        "Tsit5": [1e-3, 1e-4, 1e-6, 1e-8, 1e-10, 1e-12],
+        "Dopri5": [1e-4, 1e-7, 1e-10],
+        "Dopri8": [1e-4, 1e-7, 1e-10],
+        "Bosh3": [1e-4, 1e-7, 1e-10],
+        "Kvaerno5": [1e-4, 1e-7, 1e-10],
+    },
     "ode_grid32": [1e-3, 1e-4, 1e-6],
     "ode_repeats": 30,
     "ode_batch": 256,
 }
 QUICK = {
-    "base": {"particles": 32, "realisations": 32, "dtype": "float32", "scheme": "lazy", "collisions": 8.0,
-             "relax": 4.0, "dtau": 0.25},
-    "N_work": 1024, "N_values": [32, 64],
+    "base": {
+        "particles": 32,
+        "realisations": 32,
+        "dtype": "float32",
+        "scheme": "lazy",
+        "collisions": 8.0,
+        "relax": 4.0,
+        "dtau": 0.25,
+    },
+    "N_work": 1024,
+    "N_values": [32, 64],
     "R_values": [8, 32],
-    "M_realisations": 8, "M_values": [4.0, 8.0],
+    "M_realisations": 8,
+    "M_values": [4.0, 8.0],
     "default_calibration": False,
     "scheme_sizes": [[32, 32]],
     "dtau_values": [0.25, 1.0],
@@ -94,6 +117,7 @@ ODE_REFERENCE = {"solver": "Dopri8", "rtol": 1e-13, "atol": 1e-24, "root_rtol": 
 
 
 # --- DSMC ----------------------------------------------------------------------------------------
+
 
 class _Planned(dict):
     """What `Points.get` returns while planning: every number is 1."""
@@ -131,8 +155,15 @@ class Points:
 
     @staticmethod
     def _settings(particles, realisations, dtype, scheme, collisions, relax, dtau):
-        return {"particles": int(particles), "realisations": int(realisations), "dtype": dtype, "scheme": scheme,
-                "collisions": float(collisions), "relax": float(relax), "dtau": float(dtau)}
+        return {
+            "particles": int(particles),
+            "realisations": int(realisations),
+            "dtype": dtype,
+            "scheme": scheme,
+            "collisions": float(collisions),
+            "relax": float(relax),
+            "dtau": float(dtau),
+        }
 
     def get(self, **kw):
         s = self._settings(**kw)
@@ -151,14 +182,27 @@ class Points:
         from granular_jax.dsmc.bench import bench
 
         load = os.getloadavg()[0]
-        b = bench(alpha=ALPHA, dim=DIM, particles=s["particles"], realisations=s["realisations"], dtype=s["dtype"],
-                  seed=self.seed, scheme=s["scheme"], collisions=s["collisions"], relax_collisions=s["relax"],
-                  dtau=s["dtau"])
+        b = bench(
+            alpha=ALPHA,
+            dim=DIM,
+            particles=s["particles"],
+            realisations=s["realisations"],
+            dtype=s["dtype"],
+            seed=self.seed,
+            scheme=s["scheme"],
+            collisions=s["collisions"],
+            relax_collisions=s["relax"],
+            dtau=s["dtau"],
+        )
         b["load"] = load
         self.runs.setdefault(key, []).append(b)
-        print(f"  N={s['particles']} R={s['realisations']} {s['dtype']} {s['scheme']} M={s['collisions']:g} "
-              f"dtau={s['dtau']:g}: a2 {b['a2']:.5f} +- {b['a2_err']:.5f}, T/Ts {b['T_over_Ts_theory']:.5f}, "
-              f"timed {b['seconds']:.2f} s (load {load:.1f})", file=self.log, flush=True)
+        print(
+            f"  N={s['particles']} R={s['realisations']} {s['dtype']} {s['scheme']} M={s['collisions']:g} "
+            f"dtau={s['dtau']:g}: a2 {b['a2']:.5f} +- {b['a2_err']:.5f}, T/Ts {b['T_over_Ts_theory']:.5f}, "
+            f"timed {b['seconds']:.2f} s (load {load:.1f})",
+            file=self.log,
+            flush=True,
+        )
 
     def measure(self):
         self.planning = False
@@ -177,13 +221,27 @@ class Points:
         N = s["particles"]
         g = 1.0 / (1 - (DIM + 12) / (DIM * N))  # d(corrected)/d(raw)
         k, n_out = _bench_counts(s["collisions"], s["relax"], s["dtau"])
-        return dict(s, a2=b["a2"], a2_err=b["a2_err"], a2_corrected=float(bias_corrected_a2(b["a2"], DIM, N)),
-                    a2_corrected_err=g * b["a2_err"], c=b["T_over_Ts_theory"] * Ts, c_err=b["T_err"] * Ts,
-                    seconds=fastest["seconds"], cpu_s=fastest["cpu_seconds"], compile_s=b["compile_seconds"],
-                    cost_s=fastest["seconds"] * (k + n_out) / n_out, outputs=n_out, warmup_outputs=k,
-                    seconds_all=[r["seconds"] for r in runs], cpu_s_all=[r["cpu_seconds"] for r in runs],
-                    load_all=[r["load"] for r in runs], repeats_identical=same,
-                    collisions_per_s=fastest["collisions_per_s"], majorant_violations=b["majorant_violations"])
+        return dict(
+            s,
+            a2=b["a2"],
+            a2_err=b["a2_err"],
+            a2_corrected=float(bias_corrected_a2(b["a2"], DIM, N)),
+            a2_corrected_err=g * b["a2_err"],
+            c=b["T_over_Ts_theory"] * Ts,
+            c_err=b["T_err"] * Ts,
+            seconds=fastest["seconds"],
+            cpu_s=fastest["cpu_seconds"],
+            compile_s=b["compile_seconds"],
+            cost_s=fastest["seconds"] * (k + n_out) / n_out,
+            outputs=n_out,
+            warmup_outputs=k,
+            seconds_all=[r["seconds"] for r in runs],
+            cpu_s_all=[r["cpu_seconds"] for r in runs],
+            load_all=[r["load"] for r in runs],
+            repeats_identical=same,
+            collisions_per_s=fastest["collisions_per_s"],
+            majorant_violations=b["majorant_violations"],
+        )
 
 
 def wfit(x, y, e):
@@ -195,8 +253,13 @@ def wfit(x, y, e):
     cov = np.linalg.inv(A.T @ (A * w[:, None]))
     a, b = cov @ (A.T @ (w * y))
     chi2 = float(np.sum(w * (y - a - b * x) ** 2))
-    return {"a": float(a), "b": float(b), "a_err": float(math.sqrt(cov[0, 0])), "b_err": float(math.sqrt(cov[1, 1])),
-            "chi2_dof": chi2 / max(1, x.size - 2)}
+    return {
+        "a": float(a),
+        "b": float(b),
+        "a_err": float(math.sqrt(cov[0, 0])),
+        "b_err": float(math.sqrt(cov[1, 1])),
+        "chi2_dof": chi2 / max(1, x.size - 2),
+    }
 
 
 def section_N(P, cfg):
@@ -241,11 +304,22 @@ def default_calibration(particles):
     t0, c0 = time.perf_counter(), time.process_time()
     cal = calibrate(alpha=ALPHA, dim=DIM, particles=particles, cache=False, progress=False)
     wall, cpu = time.perf_counter() - t0, time.process_time() - c0
-    out = {"particles": particles, **{k: DEFAULTS[k] for k in ("realisations", "tau", "relax_tau", "dtau")},
-           "c": cal["c"], "c_err": cal["c_err"], "a2": cal["a2_steady"], "a2_err": cal["a2_steady_err"],
-           "cost_s": wall, "cpu_s": cpu}
-    print(f"  default calibration N={particles}: c {out['c']:.5f} +- {out['c_err']:.5f}, a2 {out['a2']:.5f} +- "
-          f"{out['a2_err']:.5f}, {wall:.1f} s", file=sys.stderr, flush=True)
+    out = {
+        "particles": particles,
+        **{k: DEFAULTS[k] for k in ("realisations", "tau", "relax_tau", "dtau")},
+        "c": cal["c"],
+        "c_err": cal["c_err"],
+        "a2": cal["a2_steady"],
+        "a2_err": cal["a2_steady_err"],
+        "cost_s": wall,
+        "cpu_s": cpu,
+    }
+    print(
+        f"  default calibration N={particles}: c {out['c']:.5f} +- {out['c_err']:.5f}, a2 {out['a2']:.5f} +- "
+        f"{out['a2_err']:.5f}, {wall:.1f} s",
+        file=sys.stderr,
+        flush=True,
+    )
     return out
 
 
@@ -258,8 +332,13 @@ def section_dtype(P, cfg):
         d = r64[k] - r32[k]
         e = math.hypot(r64[k + "_err"], r32[k + "_err"])
         diff[k] = {"diff": d, "err": e, "sigmas": d / e if e else None}
-    return {"float32": r32, "float64": r64, "diff": diff, "cost_ratio": r64["cost_s"] / r32["cost_s"],
-            "cpu_ratio": r64["cpu_s"] / r32["cpu_s"]}
+    return {
+        "float32": r32,
+        "float64": r64,
+        "diff": diff,
+        "cost_ratio": r64["cost_s"] / r32["cost_s"],
+        "cpu_ratio": r64["cpu_s"] / r32["cpu_s"],
+    }
 
 
 def section_scheme(P, cfg):
@@ -271,8 +350,15 @@ def section_scheme(P, cfg):
         lazy = P.get(**dict(base, particles=N, realisations=R, scheme="lazy"))
         kicks = P.get(**dict(base, particles=N, realisations=R, scheme="kicks"))
         Nc = kick_every(N)
-        row = {"particles": N, "realisations": R, "kick_every": Nc, "lazy": lazy, "kicks": kicks,
-               "c_rel_expected": kicks_offset(N, Nc), "cost_ratio": kicks["cost_s"] / lazy["cost_s"]}
+        row = {
+            "particles": N,
+            "realisations": R,
+            "kick_every": Nc,
+            "lazy": lazy,
+            "kicks": kicks,
+            "c_rel_expected": kicks_offset(N, Nc),
+            "cost_ratio": kicks["cost_s"] / lazy["cost_s"],
+        }
         for k in ("a2", "c"):
             d = kicks[k] - lazy[k]
             e = math.hypot(kicks[k + "_err"], lazy[k + "_err"])
@@ -295,6 +381,7 @@ def section_dtau(P, cfg):
 
 
 # --- ODE -----------------------------------------------------------------------------------------
+
 
 def _tol_class():
     import diffrax
@@ -324,12 +411,19 @@ def ode_eval(tol, dtype, case=ODE_CASE):
     dt = jnp.dtype(dtype)
     m = SonineModel.from_alpha(case["alpha"], case["dim"], dtype=dt)
     a2s = m.a2_s
-    t_w, a2w, ok = solve_to_temperature(m, jnp.asarray(0.0, dt), jnp.stack([jnp.asarray(1.0, dt), a2s]),
-                                        jnp.asarray(case["F"], dt), tol=tol)
-    s, b, found = rescaled_extremum(m, jnp.stack([jnp.asarray(0.0, dt), a2w - a2s]), jnp.asarray(case["tau_max"], dt),
-                                    tol=tol)
-    return {"t_w": float(t_w), "A2": float(a2w / a2s), "tau_star": float(s), "hump": float(b),
-            "ok": bool(ok) and bool(found)}
+    t_w, a2w, ok = solve_to_temperature(
+        m, jnp.asarray(0.0, dt), jnp.stack([jnp.asarray(1.0, dt), a2s]), jnp.asarray(case["F"], dt), tol=tol
+    )
+    s, b, found = rescaled_extremum(
+        m, jnp.stack([jnp.asarray(0.0, dt), a2w - a2s]), jnp.asarray(case["tau_max"], dt), tol=tol
+    )
+    return {
+        "t_w": float(t_w),
+        "A2": float(a2w / a2s),
+        "tau_star": float(s),
+        "hump": float(b),
+        "ok": bool(ok) and bool(found),
+    }
 
 
 def ode_batch_seconds(tol, dtype, n, repeats=3, case=ODE_CASE):
@@ -348,9 +442,12 @@ def ode_batch_seconds(tol, dtype, n, repeats=3, case=ODE_CASE):
         def one(F):
             m = SonineModel.from_alpha(case["alpha"], case["dim"], dtype=dt)
             a2s = m.a2_s
-            _, a2w, _ = solve_to_temperature(m, jnp.asarray(0.0, dt), jnp.stack([jnp.asarray(1.0, dt), a2s]), F, tol=tol)
-            s, b, _ = rescaled_extremum(m, jnp.stack([jnp.asarray(0.0, dt), a2w - a2s]),
-                                        jnp.asarray(case["tau_max"], dt), tol=tol)
+            _, a2w, _ = solve_to_temperature(
+                m, jnp.asarray(0.0, dt), jnp.stack([jnp.asarray(1.0, dt), a2s]), F, tol=tol
+            )
+            s, b, _ = rescaled_extremum(
+                m, jnp.stack([jnp.asarray(0.0, dt), a2w - a2s]), jnp.asarray(case["tau_max"], dt), tol=tol
+            )
             return s, b
 
         return jax.vmap(one)(Fs)
@@ -390,8 +487,12 @@ def section_ode(cfg):
 
     T = _tol_class()
     rep = cfg["ode_repeats"]
-    ref_tol = T(rtol=ODE_REFERENCE["rtol"], atol=ODE_REFERENCE["atol"], root_rtol=ODE_REFERENCE["root_rtol"],
-                solver_name=ODE_REFERENCE["solver"])
+    ref_tol = T(
+        rtol=ODE_REFERENCE["rtol"],
+        atol=ODE_REFERENCE["atol"],
+        root_rtol=ODE_REFERENCE["root_rtol"],
+        solver_name=ODE_REFERENCE["solver"],
+    )
     ref, ref_compile, ref_s = _timed(lambda: ode_eval(ref_tol, jnp.float64), rep)
     nb = cfg.get("ode_batch", 0)
     ref_batch = ode_batch_seconds(ref_tol, jnp.float64, nb)[0] if nb else None
@@ -399,15 +500,29 @@ def section_ode(cfg):
 
     def row(label, solver, rtol, atol, root, dtype, tol, default=False):
         r, comp, per = _timed(lambda: ode_eval(tol, dtype), rep)
-        out = {"label": label, "solver": solver, "rtol": rtol, "atol": atol, "root_rtol": root,
-               "dtype": jnp.dtype(dtype).name, "default": default, "compile_s": comp, "seconds": per, **r}
+        out = {
+            "label": label,
+            "solver": solver,
+            "rtol": rtol,
+            "atol": atol,
+            "root_rtol": root,
+            "dtype": jnp.dtype(dtype).name,
+            "default": default,
+            "compile_s": comp,
+            "seconds": per,
+            **r,
+        }
         for k in keys:
             out[k + "_rel_err"] = abs(r[k] - ref[k]) / abs(ref[k])
         if nb:
             out["batch_seconds"], out["batch_compile_s"] = ode_batch_seconds(tol, dtype, nb)
-        print(f"  ode {label}: per call {per * 1e3:.2f} ms"
-              + (f", batched {out['batch_seconds'] * 1e6:.1f} us/eval" if nb else "")
-              + f", hump rel err {out['hump_rel_err']:.1e}, A2 {out['A2_rel_err']:.1e}", file=sys.stderr, flush=True)
+        print(
+            f"  ode {label}: per call {per * 1e3:.2f} ms"
+            + (f", batched {out['batch_seconds'] * 1e6:.1f} us/eval" if nb else "")
+            + f", hump rel err {out['hump_rel_err']:.1e}, A2 {out['A2_rel_err']:.1e}",
+            file=sys.stderr,
+            flush=True,
+        )
         return out
 
     rows = []
@@ -418,32 +533,72 @@ def section_ode(cfg):
             elif solver == "Kvaerno5":
                 tol, default = T(rtol=rtol, atol=1e-14, root_rtol=max(1e-2 * rtol, 1e-14), solver_name=solver), False
             else:
-                tol, default = T(rtol=rtol, atol=1e-10 * rtol, root_rtol=max(1e-2 * rtol, 1e-14), solver_name=solver), False
-            rows.append(row(f"{solver} rtol={rtol:g}" + (" (package default)" if default else ""), solver, tol.rtol,
-                            tol.atol, tol.root_rtol, jnp.float64, tol, default))
+                tol, default = (
+                    T(rtol=rtol, atol=1e-10 * rtol, root_rtol=max(1e-2 * rtol, 1e-14), solver_name=solver),
+                    False,
+                )
+            rows.append(
+                row(
+                    f"{solver} rtol={rtol:g}" + (" (package default)" if default else ""),
+                    solver,
+                    tol.rtol,
+                    tol.atol,
+                    tol.root_rtol,
+                    jnp.float64,
+                    tol,
+                    default,
+                )
+            )
     for rtol in cfg["ode_grid32"]:
         if rtol == 1e-6:
             tol, default = Tolerances.for_dtype(jnp.float32), True
         else:
             tol, default = T(rtol=rtol, atol=1e-9, root_rtol=max(1e-2 * rtol, 1e-5)), False
-        rows.append(row(f"Tsit5 float32 rtol={rtol:g}" + (" (package default)" if default else ""), "Tsit5",
-                        tol.rtol, tol.atol, tol.root_rtol, jnp.float32, tol, default))
+        rows.append(
+            row(
+                f"Tsit5 float32 rtol={rtol:g}" + (" (package default)" if default else ""),
+                "Tsit5",
+                tol.rtol,
+                tol.atol,
+                tol.root_rtol,
+                jnp.float32,
+                tol,
+                default,
+            )
+        )
 
     def kov():
-        return kovacs(alpha=ODE_CASE["alpha"], dim=ODE_CASE["dim"], protocol="cooling", temperature_ratio=0.0,
-                      temperature_change=ODE_CASE["F"], tau_max=2.0, engine="sonine")
+        return kovacs(
+            alpha=ODE_CASE["alpha"],
+            dim=ODE_CASE["dim"],
+            protocol="cooling",
+            temperature_ratio=0.0,
+            temperature_change=ODE_CASE["F"],
+            tau_max=2.0,
+            engine="sonine",
+        )
 
     k, k_compile, k_s = _timed(kov, max(3, rep // 3))
-    kres = {"compile_s": k_compile, "seconds": k_s, "A2": float(k.A2_ini), "tau_star": k.extremum["tau"],
-            "hump": k.extremum["beta_minus_1"]}
+    kres = {
+        "compile_s": k_compile,
+        "seconds": k_s,
+        "A2": float(k.A2_ini),
+        "tau_star": k.extremum["tau"],
+        "hump": k.extremum["beta_minus_1"],
+    }
     for kk in ("A2", "tau_star", "hump"):
         kres[kk + "_rel_err"] = abs(kres[kk] - ref[kk]) / abs(ref[kk])
-    return {"case": ODE_CASE, "batch": nb,
-            "reference": dict(ODE_REFERENCE, **ref, compile_s=ref_compile, seconds=ref_s, batch_seconds=ref_batch),
-            "rows": rows, "kovacs_default": kres}
+    return {
+        "case": ODE_CASE,
+        "batch": nb,
+        "reference": dict(ODE_REFERENCE, **ref, compile_s=ref_compile, seconds=ref_s, batch_seconds=ref_batch),
+        "rows": rows,
+        "kovacs_default": kres,
+    }
 
 
 # --- output --------------------------------------------------------------------------------------
+
 
 def _md(header, rows):
     out = ["| " + " | ".join(header) + " |", "|" + "---|" * len(header)]
@@ -460,46 +615,124 @@ def tables(res):
     out = {}
     if "N" in res:
         hdr = ["N", "R", "cost s", "a2_s (raw)", "a2_s (bias-corrected)", "c", "a2 - a2_inf", "c - c_inf"]
-        out["N"] = _md(hdr, [[r["particles"], r["realisations"], f"{r['cost_s']:.2f}", _pm(r["a2"], r["a2_err"]),
-                              _pm(r["a2_corrected"], r["a2_corrected_err"]), _pm(r["c"], r["c_err"]),
-                              f"{r['a2_sys']:+.5f}", f"{r['c_sys']:+.5f}"] for r in res["N"]["rows"]])
+        out["N"] = _md(
+            hdr,
+            [
+                [
+                    r["particles"],
+                    r["realisations"],
+                    f"{r['cost_s']:.2f}",
+                    _pm(r["a2"], r["a2_err"]),
+                    _pm(r["a2_corrected"], r["a2_corrected_err"]),
+                    _pm(r["c"], r["c_err"]),
+                    f"{r['a2_sys']:+.5f}",
+                    f"{r['c_sys']:+.5f}",
+                ]
+                for r in res["N"]["rows"]
+            ],
+        )
         f = res["N"]["fits"]
-        out["N_fit"] = _md(["quantity", "x_inf (N -> inf)", "b (x = x_inf + b/N)", "chi2/dof"],
-                           [[k, _pm(f[k]["a"], f[k]["a_err"]), f"{f[k]['b']:.3f} ± {f[k]['b_err']:.3f}",
-                             f"{f[k]['chi2_dof']:.2f}"] for k in ("a2", "a2_corrected", "c")])
+        out["N_fit"] = _md(
+            ["quantity", "x_inf (N -> inf)", "b (x = x_inf + b/N)", "chi2/dof"],
+            [
+                [k, _pm(f[k]["a"], f[k]["a_err"]), f"{f[k]['b']:.3f} ± {f[k]['b_err']:.3f}", f"{f[k]['chi2_dof']:.2f}"]
+                for k in ("a2", "a2_corrected", "c")
+            ],
+        )
     if "R" in res:
         hdr = ["line", "N", "R", "coll/particle", "cost s", "a2_s", "c", "c_err/(2c)"]
-        rows = [["R", r["particles"], r["realisations"], f"{r['collisions']:g}", f"{r['cost_s']:.2f}",
-                 _pm(r["a2"], r["a2_err"]), _pm(r["c"], r["c_err"]), f"{r['c_err'] / (2 * r['c']):.1e}"]
-                for r in res["R"]["R_rows"]]
-        rows += [["M", r["particles"], r["realisations"], f"{r['collisions']:g}", f"{r['cost_s']:.2f}",
-                  _pm(r["a2"], r["a2_err"]), _pm(r["c"], r["c_err"]), f"{r['c_err'] / (2 * r['c']):.1e}"]
-                 for r in res["R"]["M_rows"]]
+        rows = [
+            [
+                "R",
+                r["particles"],
+                r["realisations"],
+                f"{r['collisions']:g}",
+                f"{r['cost_s']:.2f}",
+                _pm(r["a2"], r["a2_err"]),
+                _pm(r["c"], r["c_err"]),
+                f"{r['c_err'] / (2 * r['c']):.1e}",
+            ]
+            for r in res["R"]["R_rows"]
+        ]
+        rows += [
+            [
+                "M",
+                r["particles"],
+                r["realisations"],
+                f"{r['collisions']:g}",
+                f"{r['cost_s']:.2f}",
+                _pm(r["a2"], r["a2_err"]),
+                _pm(r["c"], r["c_err"]),
+                f"{r['c_err'] / (2 * r['c']):.1e}",
+            ]
+            for r in res["R"]["M_rows"]
+        ]
         dc = res["R"].get("default_calibration")
         if dc:
-            rows.append(["calibrate() default", dc["particles"], dc["realisations"],
-                         f"{dc['tau']:g} tau + {dc['relax_tau']:g}", f"{dc['cost_s']:.2f}", _pm(dc["a2"], dc["a2_err"]),
-                         _pm(dc["c"], dc["c_err"]), f"{dc['c_err'] / (2 * dc['c']):.1e}"])
+            rows.append(
+                [
+                    "calibrate() default",
+                    dc["particles"],
+                    dc["realisations"],
+                    f"{dc['tau']:g} tau + {dc['relax_tau']:g}",
+                    f"{dc['cost_s']:.2f}",
+                    _pm(dc["a2"], dc["a2_err"]),
+                    _pm(dc["c"], dc["c_err"]),
+                    f"{dc['c_err'] / (2 * dc['c']):.1e}",
+                ]
+            )
         out["R"] = _md(hdr, rows)
     if "dtype" in res:
         d = res["dtype"]
-        rows = [[k, f"{d[k]['cost_s']:.2f}", f"{d[k]['cpu_s']:.2f}", _pm(d[k]["a2"], d[k]["a2_err"]),
-                 _pm(d[k]["c"], d[k]["c_err"])] for k in ("float32", "float64")]
-        rows.append(["float64 - float32", f"x{d['cost_ratio']:.2f}", f"x{d['cpu_ratio']:.2f}",
-                     f"{d['diff']['a2']['diff']:+.1e} ± {d['diff']['a2']['err']:.1e} ({d['diff']['a2']['sigmas']:+.1f} σ)",
-                     f"{d['diff']['c']['diff']:+.1e} ± {d['diff']['c']['err']:.1e} ({d['diff']['c']['sigmas']:+.1f} σ)"])
+        rows = [
+            [
+                k,
+                f"{d[k]['cost_s']:.2f}",
+                f"{d[k]['cpu_s']:.2f}",
+                _pm(d[k]["a2"], d[k]["a2_err"]),
+                _pm(d[k]["c"], d[k]["c_err"]),
+            ]
+            for k in ("float32", "float64")
+        ]
+        rows.append(
+            [
+                "float64 - float32",
+                f"x{d['cost_ratio']:.2f}",
+                f"x{d['cpu_ratio']:.2f}",
+                f"{d['diff']['a2']['diff']:+.1e} ± {d['diff']['a2']['err']:.1e} ({d['diff']['a2']['sigmas']:+.1f} σ)",
+                f"{d['diff']['c']['diff']:+.1e} ± {d['diff']['c']['err']:.1e} ({d['diff']['c']['sigmas']:+.1f} σ)",
+            ]
+        )
         out["dtype"] = _md(["dtype", "cost s", "CPU s", "a2_s", "c"], rows)
     if "scheme" in res:
         rows = []
         for r in res["scheme"]["rows"]:
             for k in ("lazy", "kicks"):
                 p = r[k]
-                rows.append([r["particles"], r["realisations"], k + (f" (N_c = {r['kick_every']})" if k == "kicks" else ""),
-                             f"{p['cost_s']:.2f}", _pm(p["a2"], p["a2_err"]), _pm(p["c"], p["c_err"]), "", ""])
-            rows.append([r["particles"], r["realisations"], "kicks - lazy", f"x{r['cost_ratio']:.2f}",
-                         f"{r['a2']['diff']:+.5f} ± {r['a2']['err']:.5f}",
-                         f"{r['c']['diff']:+.5f} ± {r['c']['err']:.5f}",
-                         f"{r['c_rel']:+.1e} ± {r['c_rel_err']:.1e}", f"{kicks_offset(r['particles'], r['kick_every']):+.1e}"])
+                rows.append(
+                    [
+                        r["particles"],
+                        r["realisations"],
+                        k + (f" (N_c = {r['kick_every']})" if k == "kicks" else ""),
+                        f"{p['cost_s']:.2f}",
+                        _pm(p["a2"], p["a2_err"]),
+                        _pm(p["c"], p["c_err"]),
+                        "",
+                        "",
+                    ]
+                )
+            rows.append(
+                [
+                    r["particles"],
+                    r["realisations"],
+                    "kicks - lazy",
+                    f"x{r['cost_ratio']:.2f}",
+                    f"{r['a2']['diff']:+.5f} ± {r['a2']['err']:.5f}",
+                    f"{r['c']['diff']:+.5f} ± {r['c']['err']:.5f}",
+                    f"{r['c_rel']:+.1e} ± {r['c_rel_err']:.1e}",
+                    f"{kicks_offset(r['particles'], r['kick_every']):+.1e}",
+                ]
+            )
         out["scheme"] = _md(["N", "R", "scheme", "cost s", "a2_s", "c", "Δc/c", "Δc/c expected"], rows)
     if "ode" in res:
         o = res["ode"]
@@ -507,23 +740,73 @@ def tables(res):
         def us(x):
             return "-" if not x else f"{x * 1e6:.1f}"
 
-        rows = [[r["label"], r["dtype"], f"{r['seconds'] * 1e3:.2f}", us(r.get("batch_seconds")), f"{r['compile_s']:.2f}",
-                 f"{r['hump_rel_err']:.1e}", f"{r['tau_star_rel_err']:.1e}", f"{r['A2_rel_err']:.1e}"] for r in o["rows"]]
+        rows = [
+            [
+                r["label"],
+                r["dtype"],
+                f"{r['seconds'] * 1e3:.2f}",
+                us(r.get("batch_seconds")),
+                f"{r['compile_s']:.2f}",
+                f"{r['hump_rel_err']:.1e}",
+                f"{r['tau_star_rel_err']:.1e}",
+                f"{r['A2_rel_err']:.1e}",
+            ]
+            for r in o["rows"]
+        ]
         k = o["kovacs_default"]
-        rows.append(["`kovacs(...)` (package default, 201 outputs too)", "float64", f"{k['seconds'] * 1e3:.2f}", "-",
-                     f"{k['compile_s']:.2f}", f"{k['hump_rel_err']:.1e}", f"{k['tau_star_rel_err']:.1e}",
-                     f"{k['A2_rel_err']:.1e}"])
+        rows.append(
+            [
+                "`kovacs(...)` (package default, 201 outputs too)",
+                "float64",
+                f"{k['seconds'] * 1e3:.2f}",
+                "-",
+                f"{k['compile_s']:.2f}",
+                f"{k['hump_rel_err']:.1e}",
+                f"{k['tau_star_rel_err']:.1e}",
+                f"{k['A2_rel_err']:.1e}",
+            ]
+        )
         ref = o["reference"]
-        rows.append([f"reference: {ref['solver']} rtol={ref['rtol']:g}", "float64", f"{ref['seconds'] * 1e3:.2f}",
-                     us(ref.get("batch_seconds")), f"{ref['compile_s']:.2f}", f"(β*-1 = {ref['hump']:.10e})",
-                     f"(τ* = {ref['tau_star']:.10f})", f"(A2 = {ref['A2']:.10f})"])
-        out["ode"] = _md(["solver / tolerance", "dtype", "ms per call", f"µs per eval (vmap {o.get('batch', 0)})",
-                          "compile s", "rel err β*-1", "rel err τ*", "rel err A2"], rows)
+        rows.append(
+            [
+                f"reference: {ref['solver']} rtol={ref['rtol']:g}",
+                "float64",
+                f"{ref['seconds'] * 1e3:.2f}",
+                us(ref.get("batch_seconds")),
+                f"{ref['compile_s']:.2f}",
+                f"(β*-1 = {ref['hump']:.10e})",
+                f"(τ* = {ref['tau_star']:.10f})",
+                f"(A2 = {ref['A2']:.10f})",
+            ]
+        )
+        out["ode"] = _md(
+            [
+                "solver / tolerance",
+                "dtype",
+                "ms per call",
+                f"µs per eval (vmap {o.get('batch', 0)})",
+                "compile s",
+                "rel err β*-1",
+                "rel err τ*",
+                "rel err A2",
+            ],
+            rows,
+        )
     if "dtau" in res:
         rs = res["dtau"]["rows"]
-        out["dtau"] = _md(["dtau", "outputs", "cost s", "a2_s", "c"],
-                          [[f"{r['dtau']:g}", _n_outputs(r), f"{r['cost_s']:.2f}", _pm(r["a2"], r["a2_err"]),
-                            _pm(r["c"], r["c_err"])] for r in rs])
+        out["dtau"] = _md(
+            ["dtau", "outputs", "cost s", "a2_s", "c"],
+            [
+                [
+                    f"{r['dtau']:g}",
+                    _n_outputs(r),
+                    f"{r['cost_s']:.2f}",
+                    _pm(r["a2"], r["a2_err"]),
+                    _pm(r["c"], r["c_err"]),
+                ]
+                for r in rs
+            ],
+        )
     return out
 
 
@@ -538,6 +821,7 @@ def _n_outputs(r):
 
 
 # --- figures -------------------------------------------------------------------------------------
+
 
 def plots(res, outdir):
     import matplotlib
@@ -577,14 +861,26 @@ def plots(res, outdir):
         cost = [r["cost_s"] for r in rows]
         Ns = np.geomspace(N.min() / 1.2, N.max() * 1.2, 30)
         ax[2].plot(Ns, abs(f["a2"]["b"]) / Ns, "-", color="C0", label="a2 raw: systematic |b|/N (fit)")
-        ax[2].plot(Ns, abs(f["a2_corrected"]["b"]) / Ns, "-", color="C2",
-                   label="a2 bias-corrected: residual |b|/N (fit)")
+        ax[2].plot(
+            Ns, abs(f["a2_corrected"]["b"]) / Ns, "-", color="C2", label="a2 bias-corrected: residual |b|/N (fit)"
+        )
         ax[2].plot(Ns, abs(f["c"]["b"]) / f["c"]["a"] / Ns, "-", color="C1", label="c: relative systematic |b|/(c N)")
         ax[2].plot(N, [r["a2_err"] for r in rows], "o--", color="C0", mfc="none", label="a2: statistical error")
-        ax[2].plot(N, [r["c_err"] / f["c"]["a"] for r in rows], "s--", color="C1", mfc="none",
-                   label="c: relative statistical error")
-        ax[2].set(xscale="log", yscale="log", xlabel="N (at N R = %d)" % res["settings"]["N_work"], ylabel="error",
-                  title="systematic vs statistical, cost %.1f-%.1f s each" % (min(cost), max(cost)))
+        ax[2].plot(
+            N,
+            [r["c_err"] / f["c"]["a"] for r in rows],
+            "s--",
+            color="C1",
+            mfc="none",
+            label="c: relative statistical error",
+        )
+        ax[2].set(
+            xscale="log",
+            yscale="log",
+            xlabel="N (at N R = %d)" % res["settings"]["N_work"],
+            ylabel="error",
+            title="systematic vs statistical, cost %.1f-%.1f s each" % (min(cost), max(cost)),
+        )
         ax[2].legend(fontsize=7)
         save(fig, "N")
 
@@ -595,12 +891,20 @@ def plots(res, outdir):
             for name, m in (("R_rows", "o"), ("M_rows", "s")):
                 rows = res["R"][name]
                 y = [r[k] / (2 * r["c"]) if k == "c_err" else r[k] for r in rows]
-                lab = ("realisations R (N = 256, 40 coll./particle)" if name == "R_rows"
-                       else f"measured length (R = {rows[0]['realisations']})")
+                lab = (
+                    "realisations R (N = 256, 40 coll./particle)"
+                    if name == "R_rows"
+                    else f"measured length (R = {rows[0]['realisations']})"
+                )
                 a.plot([r["cost_s"] for r in rows], y, m + "-", label=lab)
                 for r, yy in zip(rows, y):
-                    a.annotate(f"R={r['realisations']}" if name == "R_rows" else f"{r['collisions']:g} c/p",
-                               (r["cost_s"], yy), fontsize=7, xytext=(3, 3), textcoords="offset points")
+                    a.annotate(
+                        f"R={r['realisations']}" if name == "R_rows" else f"{r['collisions']:g} c/p",
+                        (r["cost_s"], yy),
+                        fontsize=7,
+                        xytext=(3, 3),
+                        textcoords="offset points",
+                    )
             dc = res["R"].get("default_calibration")
             if dc:
                 y = dc["a2_err"] if k == "a2_err" else dc["c_err"] / (2 * dc["c"])
@@ -620,19 +924,26 @@ def plots(res, outdir):
         d = res["dtype"]
         fig, ax = plt.subplots(1, 3, figsize=(12, 3.8))
         for i, k in enumerate(("a2", "c")):
-            ax[i].errorbar([0, 1], [d["float32"][k], d["float64"][k]], [d["float32"][k + "_err"], d["float64"][k + "_err"]],
-                           fmt="o", capsize=4)
+            ax[i].errorbar(
+                [0, 1],
+                [d["float32"][k], d["float64"][k]],
+                [d["float32"][k + "_err"], d["float64"][k + "_err"]],
+                fmt="o",
+                capsize=4,
+            )
             ax[i].set_xticks([0, 1], ["float32", "float64"])
             ax[i].set_xlim(-0.5, 1.5)
             ax[i].set(ylabel=k, title=f"{k}: Δ = {d['diff'][k]['diff']:+.1e} ± {d['diff'][k]['err']:.1e}")
         for name, m in (("float32", "o"), ("float64", "s")):
             ax[2].plot([d[name]["cost_s"]], [d[name]["a2_err"]], m, color="C0", label=f"a2 stat. err, {name}")
-            ax[2].plot([d[name]["cost_s"]], [d[name]["c_err"] / d[name]["c"]], m, color="C1",
-                       label=f"c rel. stat. err, {name}")
+            ax[2].plot(
+                [d[name]["cost_s"]], [d[name]["c_err"] / d[name]["c"]], m, color="C1", label=f"c rel. stat. err, {name}"
+            )
         ax[2].axhline(abs(d["diff"]["a2"]["diff"]), color="C0", ls=":", label="|a2(f64) - a2(f32)|")
         ax[2].axhline(abs(d["diff"]["c"]["diff"]) / d["float32"]["c"], color="C1", ls=":", label="|Δc| / c")
-        ax[2].set(yscale="log", xlabel="cost (s)", ylabel="error",
-                  title=f"cost ratio f64/f32 = {d['cost_ratio']:.2f} (wall)")
+        ax[2].set(
+            yscale="log", xlabel="cost (s)", ylabel="error", title=f"cost ratio f64/f32 = {d['cost_ratio']:.2f} (wall)"
+        )
         ax[2].legend(fontsize=7)
         save(fig, "dtype")
 
@@ -640,21 +951,49 @@ def plots(res, outdir):
         rows = res["scheme"]["rows"]
         fig, ax = plt.subplots(1, 2, figsize=(10, 3.8))
         x = np.arange(len(rows))
-        ax[0].errorbar(x, [r["c_rel"] for r in rows], [r["c_rel_err"] for r in rows], fmt="o", capsize=4,
-                       label="measured (kicks - lazy) / lazy")
-        ax[0].plot(x, [kicks_offset(r["particles"], r["kick_every"]) for r in rows], "x", ms=9,
-                   label="expected (N_c+1)(1-α²)/(dN)")
+        ax[0].errorbar(
+            x,
+            [r["c_rel"] for r in rows],
+            [r["c_rel_err"] for r in rows],
+            fmt="o",
+            capsize=4,
+            label="measured (kicks - lazy) / lazy",
+        )
+        ax[0].plot(
+            x,
+            [kicks_offset(r["particles"], r["kick_every"]) for r in rows],
+            "x",
+            ms=9,
+            label="expected (N_c+1)(1-α²)/(dN)",
+        )
         ax[0].axhline(0, color="k", lw=0.5)
         ax[0].set_xticks(x, [f"N={r['particles']}, R={r['realisations']}\nN_c={r['kick_every']}" for r in rows])
         ax[0].set(ylabel="Δc / c", title="c under the paper's kicks")
         ax[0].legend(fontsize=7)
         for i, r in enumerate(rows):
-            ax[1].plot([r["lazy"]["cost_s"]], [r["lazy"]["c_err"] / r["lazy"]["c"]], "o", color=f"C{i}",
-                       label=f"lazy, N={r['particles']}: stat. error")
-            ax[1].errorbar([r["kicks"]["cost_s"]], [abs(r["c_rel"])], [r["c_rel_err"]], fmt="s", capsize=3,
-                           color=f"C{i}", label=f"kicks, N={r['particles']}: offset from lazy")
-        ax[1].set(xscale="log", yscale="log", xlabel="cost (s)", ylabel="relative error of c",
-                  title="kicks: systematic offset vs lazy's statistical error")
+            ax[1].plot(
+                [r["lazy"]["cost_s"]],
+                [r["lazy"]["c_err"] / r["lazy"]["c"]],
+                "o",
+                color=f"C{i}",
+                label=f"lazy, N={r['particles']}: stat. error",
+            )
+            ax[1].errorbar(
+                [r["kicks"]["cost_s"]],
+                [abs(r["c_rel"])],
+                [r["c_rel_err"]],
+                fmt="s",
+                capsize=3,
+                color=f"C{i}",
+                label=f"kicks, N={r['particles']}: offset from lazy",
+            )
+        ax[1].set(
+            xscale="log",
+            yscale="log",
+            xlabel="cost (s)",
+            ylabel="relative error of c",
+            title="kicks: systematic offset vs lazy's statistical error",
+        )
         ax[1].legend(fontsize=7)
         save(fig, "scheme")
 
@@ -664,9 +1003,15 @@ def plots(res, outdir):
         ax.plot([r["cost_s"] for r in rows], [r["a2_err"] for r in rows], "o-", label="a2 stat. err")
         ax.plot([r["cost_s"] for r in rows], [r["c_err"] / r["c"] for r in rows], "s-", label="c rel. stat. err")
         for r in rows:
-            ax.annotate(f"dτ={r['dtau']:g}", (r["cost_s"], r["a2_err"]), fontsize=7, xytext=(3, 3),
-                        textcoords="offset points")
-        ax.set(yscale="log", xlabel="cost (s)", ylabel="error", title="output interval dτ (N=256, R=256, 40 coll./particle)")
+            ax.annotate(
+                f"dτ={r['dtau']:g}", (r["cost_s"], r["a2_err"]), fontsize=7, xytext=(3, 3), textcoords="offset points"
+            )
+        ax.set(
+            yscale="log",
+            xlabel="cost (s)",
+            ylabel="error",
+            title="output interval dτ (N=256, R=256, 40 coll./particle)",
+        )
         ax.legend(fontsize=7)
         save(fig, "output")
 
@@ -683,22 +1028,36 @@ def plots(res, outdir):
             groups.setdefault(r["solver"] + ("" if r["dtype"] == "float64" else " float32"), []).append(r)
         for row_i, (xk, scale, xlabel) in enumerate(xkeys):
             ax = axes[row_i]
-            for i, (k, title) in enumerate((("hump_rel_err", "hump height β*-1"), ("tau_star_rel_err", "τ*"),
-                                            ("A2_rel_err", "A2 = a2(t_w)/a2_s"))):
+            for i, (k, title) in enumerate(
+                (("hump_rel_err", "hump height β*-1"), ("tau_star_rel_err", "τ*"), ("A2_rel_err", "A2 = a2(t_w)/a2_s"))
+            ):
                 for j, (g, rs) in enumerate(groups.items()):
                     xs = [r[xk] * scale for r in rs]
                     ys = [max(r[k], floor) for r in rs]
                     ax[i].plot(xs, ys, "o-", color=f"C{j}", label=g)
                     for r, x, y in zip(rs, xs, ys):
-                        ax[i].annotate(f"{r['rtol']:.0e}", (x, y), fontsize=6, xytext=(2, 2), textcoords="offset points")
+                        ax[i].annotate(
+                            f"{r['rtol']:.0e}", (x, y), fontsize=6, xytext=(2, 2), textcoords="offset points"
+                        )
                         if r["default"]:
                             ax[i].plot([x], [y], "*", ms=14, mfc="none", color="k")
                 if xk == "seconds":
                     kd = o["kovacs_default"]
-                    ax[i].plot([kd["seconds"] * 1e3], [max(kd[k], floor)], "D", color="k", mfc="none",
-                               label="kovacs() default (+201 outputs)")
-                ax[i].set(xscale="log", yscale="log", xlabel=xlabel, ylabel="relative error vs Dopri8 rtol 1e-13",
-                          title=title + ("" if row_i == 0 else " (batched)"))
+                    ax[i].plot(
+                        [kd["seconds"] * 1e3],
+                        [max(kd[k], floor)],
+                        "D",
+                        color="k",
+                        mfc="none",
+                        label="kovacs() default (+201 outputs)",
+                    )
+                ax[i].set(
+                    xscale="log",
+                    yscale="log",
+                    xlabel=xlabel,
+                    ylabel="relative error vs Dopri8 rtol 1e-13",
+                    title=title + ("" if row_i == 0 else " (batched)"),
+                )
             ax[0].legend(fontsize=7, title="☆ package default", title_fontsize=7)
         save(fig, "ode")
     return written
@@ -706,20 +1065,33 @@ def plots(res, outdir):
 
 # --- main ----------------------------------------------------------------------------------------
 
+
 def main(argv=None):
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("--quick", action="store_true", help="tiny sizes (N = 32, R = 32), seconds")
     p.add_argument("--sections", default=",".join(SECTIONS), help=f"comma-separated subset of {','.join(SECTIONS)}")
-    p.add_argument("--json", default=None, metavar="FILE",
-                   help="write everything (default run: benchmarks/results/frontier.json; --quick: none)")
+    p.add_argument(
+        "--json",
+        default=None,
+        metavar="FILE",
+        help="write everything (default run: benchmarks/results/frontier.json; --quick: none)",
+    )
     p.add_argument("--plots", default=None, metavar="DIR", help="figure folder (default docs/figures; --quick: none)")
     p.add_argument("--no-plots", action="store_true")
     p.add_argument("--from-json", default=None, metavar="FILE", help="redraw from a saved run, measure nothing")
-    p.add_argument("--update", default=None, metavar="FILE",
-                   help="measure --sections only and merge them into this saved run (written back to it)")
+    p.add_argument(
+        "--update",
+        default=None,
+        metavar="FILE",
+        help="measure --sections only and merge them into this saved run (written back to it)",
+    )
     p.add_argument("--seed", type=int, default=0)
-    p.add_argument("--repeat", type=int, default=None,
-                   help="time each DSMC point this many times, keep the fastest (default 2; --quick 1)")
+    p.add_argument(
+        "--repeat",
+        type=int,
+        default=None,
+        help="time each DSMC point this many times, keep the fastest (default 2; --quick 1)",
+    )
     a = p.parse_args(argv)
     import granular_jax
 
@@ -739,11 +1111,20 @@ def main(argv=None):
         res["settings"]["repeat"] = repeat
         P = Points(seed=a.seed, repeat=repeat)
         timings = {}
-        dsmc = [(name, fn) for name, fn in (("N", section_N), ("R", section_R), ("scheme", section_scheme),
-                                            ("dtau", section_dtau), ("dtype", section_dtype)) if name in sections]
+        dsmc = [
+            (name, fn)
+            for name, fn in (
+                ("N", section_N),
+                ("R", section_R),
+                ("scheme", section_scheme),
+                ("dtau", section_dtau),
+                ("dtype", section_dtype),
+            )
+            if name in sections
+        ]
         if dsmc:
             ts = time.perf_counter()
-            for name, fn in dsmc:  # plan
+            for _name, fn in dsmc:  # plan
                 fn(P, cfg)
             P.measure()  # every point `repeat` times, round-robin
             for name, fn in dsmc:
@@ -755,10 +1136,17 @@ def main(argv=None):
             timings["ode"] = time.perf_counter() - ts
         import jax
 
-        cond = {"cpus": os.cpu_count(), "backend": jax.default_backend(), "load_before": load0,
-                "load_after": os.getloadavg(), "wall_s": time.perf_counter() - t0, "section_wall_s": timings,
-                "cpu_s": time.process_time(), "sections": sections,
-                "date_utc": time.strftime("%Y-%m-%d %H:%M", time.gmtime())}
+        cond = {
+            "cpus": os.cpu_count(),
+            "backend": jax.default_backend(),
+            "load_before": load0,
+            "load_after": os.getloadavg(),
+            "wall_s": time.perf_counter() - t0,
+            "section_wall_s": timings,
+            "cpu_s": time.process_time(),
+            "sections": sections,
+            "date_utc": time.strftime("%Y-%m-%d %H:%M", time.gmtime()),
+        }
         if a.update:  # keep the other sections of a saved run, with their own conditions
             old = json.loads(Path(a.update).read_text())
             prev = old.get("conditions_by_run", [old["conditions"]] if "conditions" in old else [])
@@ -767,8 +1155,11 @@ def main(argv=None):
             res = old
             res["conditions_by_run"] = prev + [cond]
         res["conditions"] = cond
-        json_path = a.json if a.json is not None else (
-            a.update if a.update else (None if a.quick else str(ROOT / "benchmarks/results/frontier.json")))
+        json_path = (
+            a.json
+            if a.json is not None
+            else (a.update if a.update else (None if a.quick else str(ROOT / "benchmarks/results/frontier.json")))
+        )
         if json_path:
             Path(json_path).parent.mkdir(parents=True, exist_ok=True)
             Path(json_path).write_text(json.dumps(res, indent=1))
@@ -776,10 +1167,12 @@ def main(argv=None):
     c = res.get("conditions", {})
     if c:
         for cc in res.get("conditions_by_run", [c]):
-            print(f"frontier ({'quick' if res['settings'].get('quick') else 'default'}), sections "
-                  f"{','.join(cc.get('sections', SECTIONS))}: {cc['cpus']} CPUs ({cc['backend']}), load "
-                  f"{cc['load_before'][0]:.2f} -> {cc['load_after'][0]:.2f}, wall {cc['wall_s']:.0f} s, "
-                  f"process CPU {cc['cpu_s']:.0f} s")
+            print(
+                f"frontier ({'quick' if res['settings'].get('quick') else 'default'}), sections "
+                f"{','.join(cc.get('sections', SECTIONS))}: {cc['cpus']} CPUs ({cc['backend']}), load "
+                f"{cc['load_before'][0]:.2f} -> {cc['load_after'][0]:.2f}, wall {cc['wall_s']:.0f} s, "
+                f"process CPU {cc['cpu_s']:.0f} s"
+            )
     for name, t in tab.items():
         print(f"\n### {name}\n\n{t}")
     plot_dir = a.plots if a.plots is not None else (None if (a.quick or a.no_plots) else str(ROOT / "docs/figures"))

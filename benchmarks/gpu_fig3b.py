@@ -106,23 +106,51 @@ def main(argv=None):
 
     devices = jax.devices() if a.devices == "all" else jax.devices()[:1]
     dev0 = jax.devices()[0]
-    info = {"backend": jax.default_backend(), "device_kind": dev0.device_kind, "device_count": len(jax.devices()),
-            "sharded_over": len(devices), "jax": jax.__version__}
-    prog = kovacs_programme("cooling", 0.0, temperature_change=a.temperature_change, tau_max=a.tau_max,
-                            n_outputs=a.outputs, relax_tau=a.relax_tau)
+    info = {
+        "backend": jax.default_backend(),
+        "device_kind": dev0.device_kind,
+        "device_count": len(jax.devices()),
+        "sharded_over": len(devices),
+        "jax": jax.__version__,
+    }
+    prog = kovacs_programme(
+        "cooling",
+        0.0,
+        temperature_change=a.temperature_change,
+        tau_max=a.tau_max,
+        n_outputs=a.outputs,
+        relax_tau=a.relax_tau,
+    )
 
     t0 = time.perf_counter()
     if a.calibration:
         with open(a.calibration) as f:
             cal = json.load(f)["calibration"]
     else:
-        cal = calibrate(alpha=a.alpha, dim=2, particles=a.particles, dtype=a.dtype, realisations=a.calibration_realisations,
-                        tau=a.calibration_tau, relax_tau=3.0 if not a.tiny else 0.5, progress=False)
+        cal = calibrate(
+            alpha=a.alpha,
+            dim=2,
+            particles=a.particles,
+            dtype=a.dtype,
+            realisations=a.calibration_realisations,
+            tau=a.calibration_tau,
+            relax_tau=3.0 if not a.tiny else 0.5,
+            progress=False,
+        )
     calibration_s = time.perf_counter() - t0 if not a.calibration else 0.0
 
     t0 = time.perf_counter()
-    r = Runner(alpha=a.alpha, dim=2, particles=a.particles, realisations=a.realisations, seed=a.seed, dtype=a.dtype,
-               chunk=a.chunk, progress=False, devices=devices)
+    r = Runner(
+        alpha=a.alpha,
+        dim=2,
+        particles=a.particles,
+        realisations=a.realisations,
+        seed=a.seed,
+        dtype=a.dtype,
+        chunk=a.chunk,
+        progress=False,
+        devices=devices,
+    )
     t_r = time.perf_counter() - t0
     t0 = time.perf_counter()
     precompile(r, [(1.0, 0), (0.0, -1)])  # relax and final stages (noise, no crossing); the window (xi = 0, crossing)
@@ -151,26 +179,44 @@ def main(argv=None):
     sn = abs(ex["beta_minus_1"]) / ex["beta_minus_1_err"] if ex.get("beta_minus_1_err") else None
     out = {
         **info,
-        "alpha": a.alpha, "particles": a.particles, "realisations": a.realisations, "F": a.temperature_change,
-        "tau_max": a.tau_max, "outputs": a.outputs, "relax_tau": a.relax_tau, "dtype": a.dtype, "seed": a.seed,
-        "setup_s": setup["s"], "compile_s": compile_s, "calibration_s": calibration_s, "run_s": run_s,
+        "alpha": a.alpha,
+        "particles": a.particles,
+        "realisations": a.realisations,
+        "F": a.temperature_change,
+        "tau_max": a.tau_max,
+        "outputs": a.outputs,
+        "relax_tau": a.relax_tau,
+        "dtype": a.dtype,
+        "seed": a.seed,
+        "setup_s": setup["s"],
+        "compile_s": compile_s,
+        "calibration_s": calibration_s,
+        "run_s": run_s,
         "traces_during_run": traces_during_run,
         "candidate_slots": r.candidates,
-        "extremum": ex, "signal_to_noise": sn,
+        "extremum": ex,
+        "signal_to_noise": sn,
         "calibration": {k: cal[k] for k in ("c", "c_err", "a2_steady", "a2_steady_err")},
         "A2_ini": res.A2_ini,
-        "tau": res.tau.tolist(), "beta_minus_1": res.beta_minus_1.tolist(),
+        "tau": res.tau.tolist(),
+        "beta_minus_1": res.beta_minus_1.tolist(),
         "beta_minus_1_err": res.beta_minus_1_err.tolist(),
         "majorant_violations": r.majorant_violations(),
         "peak_memory_bytes": _peak(devices),
     }
-    print(f"Fig. 3(b): alpha={a.alpha}, {a.realisations} x {a.particles} disks, F={a.temperature_change}, "
-          f"{info['backend']} ({info['device_kind']}) x {info['sharded_over']}")
-    print(f"  setup {out['setup_s']:.2f} s, compile {compile_s:.2f} s, calibration {calibration_s:.2f} s, "
-          f"run {run_s:.2f} s (after compilation)")
+    print(
+        f"Fig. 3(b): alpha={a.alpha}, {a.realisations} x {a.particles} disks, F={a.temperature_change}, "
+        f"{info['backend']} ({info['device_kind']}) x {info['sharded_over']}"
+    )
+    print(
+        f"  setup {out['setup_s']:.2f} s, compile {compile_s:.2f} s, calibration {calibration_s:.2f} s, "
+        f"run {run_s:.2f} s (after compilation)"
+    )
     if ex.get("beta_minus_1") is not None:
-        print(f"  extremum beta-1 = {ex['beta_minus_1']:.3e} +- {ex['beta_minus_1_err']:.2e} at tau = {ex['tau']:.3f}"
-              f"  (signal/noise {sn:.1f})")
+        print(
+            f"  extremum beta-1 = {ex['beta_minus_1']:.3e} +- {ex['beta_minus_1_err']:.2e} at tau = {ex['tau']:.3f}"
+            f"  (signal/noise {sn:.1f})"
+        )
     if out["peak_memory_bytes"]:
         print(f"  peak device memory {out['peak_memory_bytes'] / 2**30:.2f} GiB")
     if a.json:

@@ -58,16 +58,35 @@ FULL_AXES = {
     "dtype": ["float32", "float64"],
     "scheme": ["lazy", "kicks"],
 }
-COLUMNS = ["line", "d", "N", "R", "dtype", "scheme", "coll/particle", "candidates/s", "accepted/s", "acceptance",
-           "accepted/CPU-s", "timed wall s", "sync %", "compile s", "load", "B/particle", "max N x R"]
+COLUMNS = [
+    "line",
+    "d",
+    "N",
+    "R",
+    "dtype",
+    "scheme",
+    "coll/particle",
+    "candidates/s",
+    "accepted/s",
+    "acceptance",
+    "accepted/CPU-s",
+    "timed wall s",
+    "sync %",
+    "compile s",
+    "load",
+    "B/particle",
+    "max N x R",
+]
 
 
 def plan(mode="default"):
     """The rows to run: a list of (line label, settings dict)."""
     if mode == "full":
         keys = list(FULL_AXES)
-        rows = [("product", dict(REFERENCE, **dict(zip(keys, vals))))
-                for vals in itertools.product(*(FULL_AXES[k] for k in keys))]
+        rows = [
+            ("product", dict(REFERENCE, **dict(zip(keys, vals))))
+            for vals in itertools.product(*(FULL_AXES[k] for k in keys))
+        ]
     else:
         ref, lines = (QUICK_REFERENCE, QUICK_LINES) if mode == "quick" else (REFERENCE, LINES)
         rows = [("reference", dict(ref))]
@@ -87,18 +106,46 @@ def run_row(label, s, *, work, memory_bytes, seed=0):
 
     timed, relax = sizing(s["particles"], s["realisations"], work)
     load = os.getloadavg()[0]
-    b = bench(alpha=s["alpha"], dim=s["dim"], particles=s["particles"], realisations=s["realisations"],
-              dtype=s["dtype"], seed=seed, scheme=s["scheme"], collisions=timed, relax_collisions=relax)
+    b = bench(
+        alpha=s["alpha"],
+        dim=s["dim"],
+        particles=s["particles"],
+        realisations=s["realisations"],
+        dtype=s["dtype"],
+        seed=seed,
+        scheme=s["scheme"],
+        collisions=timed,
+        relax_collisions=relax,
+    )
     bpp = b["state_bytes"] / (s["particles"] * s["realisations"])
     return {
-        "line": label, "d": s["dim"], "N": s["particles"], "R": s["realisations"], "dtype": s["dtype"],
-        "scheme": s["scheme"], "alpha": s["alpha"], "coll/particle": timed, "warmup coll/particle": relax,
-        "candidates/s": b["candidates_per_s"], "accepted/s": b["collisions_per_s"], "acceptance": b["acceptance"],
-        "accepted/CPU-s": b["collisions_per_cpu_s"], "timed wall s": b["seconds"], "cpu s": b["cpu_seconds"],
-        "compile s": b["compile_seconds"], "load": load, "B/particle": bpp, "sync %": 100 * b["sync_share"],
-        "K": b["candidates_per_step"], "group_size": b["group_size"], "devices": len(b["devices"]),
-        "max N x R": int(memory_bytes // bpp), "state_bytes": b["state_bytes"],
-        "peak_memory_bytes": b["peak_memory_bytes"], "a2": b["a2"], "a2_err": b["a2_err"],
+        "line": label,
+        "d": s["dim"],
+        "N": s["particles"],
+        "R": s["realisations"],
+        "dtype": s["dtype"],
+        "scheme": s["scheme"],
+        "alpha": s["alpha"],
+        "coll/particle": timed,
+        "warmup coll/particle": relax,
+        "candidates/s": b["candidates_per_s"],
+        "accepted/s": b["collisions_per_s"],
+        "acceptance": b["acceptance"],
+        "accepted/CPU-s": b["collisions_per_cpu_s"],
+        "timed wall s": b["seconds"],
+        "cpu s": b["cpu_seconds"],
+        "compile s": b["compile_seconds"],
+        "load": load,
+        "B/particle": bpp,
+        "sync %": 100 * b["sync_share"],
+        "K": b["candidates_per_step"],
+        "group_size": b["group_size"],
+        "devices": len(b["devices"]),
+        "max N x R": int(memory_bytes // bpp),
+        "state_bytes": b["state_bytes"],
+        "peak_memory_bytes": b["peak_memory_bytes"],
+        "a2": b["a2"],
+        "a2_err": b["a2_err"],
         "majorant_violations": b["majorant_violations"],
     }
 
@@ -125,8 +172,9 @@ def main(argv=None):
     g = p.add_mutually_exclusive_group()
     g.add_argument("--quick", action="store_true", help="tiny sizes (N = 64, R = 16 reference), seconds")
     g.add_argument("--full", action="store_true", help="the full cartesian product (128 rows, hours here)")
-    p.add_argument("--work", type=float, default=None,
-                   help="timed accepted collisions per row (default 4e6; --quick 2e4)")
+    p.add_argument(
+        "--work", type=float, default=None, help="timed accepted collisions per row (default 4e6; --quick 2e4)"
+    )
     p.add_argument("--memory-gb", type=float, default=24.0, help="memory for the max N x R column (GB = 1e9 B)")
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--json", default=None, metavar="FILE", help="write the settings and rows as JSON")
@@ -142,20 +190,37 @@ def main(argv=None):
     rows = []
     for label, s in todo:
         rows.append(run_row(label, s, work=work, memory_bytes=a.memory_gb * 1e9, seed=a.seed))
-        print(f"  [{len(rows)}/{len(todo)}] {label}: d={s['dim']} N={s['particles']} R={s['realisations']} "
-              f"{s['dtype']} {s['scheme']}: {rows[-1]['accepted/s']:.3e} accepted/s", file=sys.stderr, flush=True)
+        print(
+            f"  [{len(rows)}/{len(todo)}] {label}: d={s['dim']} N={s['particles']} R={s['realisations']} "
+            f"{s['dtype']} {s['scheme']}: {rows[-1]['accepted/s']:.3e} accepted/s",
+            file=sys.stderr,
+            flush=True,
+        )
     wall = time.perf_counter() - t0
     import jax
 
-    head = (f"DSMC heated steady state, alpha = {todo[0][1]['alpha']}, `bench` after compilation; mode {mode}; "
-            f"{os.cpu_count()} CPUs ({jax.default_backend()}), load {load0[0]:.2f} -> {os.getloadavg()[0]:.2f}; "
-            f"total wall {wall:.0f} s")
+    head = (
+        f"DSMC heated steady state, alpha = {todo[0][1]['alpha']}, `bench` after compilation; mode {mode}; "
+        f"{os.cpu_count()} CPUs ({jax.default_backend()}), load {load0[0]:.2f} -> {os.getloadavg()[0]:.2f}; "
+        f"total wall {wall:.0f} s"
+    )
     print(head)
     print()
     print(markdown(rows))
-    out = {"mode": mode, "work": work, "memory_gb": a.memory_gb, "seed": a.seed, "cpus": os.cpu_count(),
-           "backend": jax.default_backend(), "load_before": load0, "load_after": os.getloadavg(), "wall_s": wall,
-           "reference": QUICK_REFERENCE if a.quick else REFERENCE, "columns": COLUMNS, "rows": rows}
+    out = {
+        "mode": mode,
+        "work": work,
+        "memory_gb": a.memory_gb,
+        "seed": a.seed,
+        "cpus": os.cpu_count(),
+        "backend": jax.default_backend(),
+        "load_before": load0,
+        "load_after": os.getloadavg(),
+        "wall_s": wall,
+        "reference": QUICK_REFERENCE if a.quick else REFERENCE,
+        "columns": COLUMNS,
+        "rows": rows,
+    }
     if a.json:
         with open(a.json, "w") as f:
             json.dump(out, f, indent=1)

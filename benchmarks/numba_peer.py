@@ -135,7 +135,6 @@ def collision_frequency(T: float, dim: int) -> float:
     return 2.0 * math.pi ** ((dim - 1) / 2) * math.sqrt(T) / math.gamma(dim / 2)
 
 
-
 # ----------------------------------------------------------------------------
 # Random numbers: xoshiro256++ (one stream per realisation, seeded by
 # splitmix64 from (seed, realisation)) and the 256-layer ziggurat normal of
@@ -482,7 +481,9 @@ def _realisation(N, d, alpha, xi2, T0, w0, t_relax, dt_sample, n_samples, scheme
             cp = r * math.cos(phi)
             sp = r * math.sin(phi)
             collide_inplace(
-                v, i, j,
+                v,
+                i,
+                j,
                 z * e0 + cp * p0 + sp * q0,
                 z * e1 + cp * p1 + sp * q1,
                 z * e2 + cp * p2 + sp * q2,
@@ -674,8 +675,7 @@ def careful_collide(v, i, j, r, alpha):
     if d == 2:
         out[0], out[1] = _dv2(v[i, 0] - v[j, 0], v[i, 1] - v[j, 1], r[0], h)
     else:
-        out[0], out[1], out[2] = _dv3(v[i, 0] - v[j, 0], v[i, 1] - v[j, 1], v[i, 2] - v[j, 2],
-                                      r[0], r[1], r[2], h)
+        out[0], out[1], out[2] = _dv3(v[i, 0] - v[j, 0], v[i, 1] - v[j, 1], v[i, 2] - v[j, 2], r[0], r[1], r[2], h)
     for k in range(d):
         v[i, k] -= out[k]
         v[j, k] += out[k]
@@ -937,8 +937,9 @@ def run_peer(
     schemes = {"uniform": 0, "weighted": 1, "uniform-literal": 2}
     if loop == "careful":
         if scheme not in (None, "weighted"):
-            raise ValueError('the careful loop runs the engine\'s scheme ("weighted"); '
-                             f'scheme {scheme!r} needs loop="reference"')
+            raise ValueError(
+                f'the careful loop runs the engine\'s scheme ("weighted"); scheme {scheme!r} needs loop="reference"'
+            )
         scheme = "weighted"
         if not majorant_factor >= 1.0:
             raise ValueError("majorant_factor must be >= 1")
@@ -1011,11 +1012,19 @@ def _main(argv=None):
     p.add_argument("--xi", type=float, default=1.0)
     p.add_argument("--collisions", type=float, default=40.0, help="measured collisions per particle")
     p.add_argument("--relax", type=float, default=10.0, help="relaxation, collisions per particle")
-    p.add_argument("--loop", choices=["careful", "reference", "both"], default=None,
-                   help="careful (the default), reference (the earlier loop), or both in one invocation; "
-                        "with --scheme alone: reference")
-    p.add_argument("--scheme", choices=["uniform", "weighted", "uniform-literal", "all"], default=None,
-                   help="the reference loop's scheme (default uniform; the careful loop runs the engine's, weighted)")
+    p.add_argument(
+        "--loop",
+        choices=["careful", "reference", "both"],
+        default=None,
+        help="careful (the default), reference (the earlier loop), or both in one invocation; "
+        "with --scheme alone: reference",
+    )
+    p.add_argument(
+        "--scheme",
+        choices=["uniform", "weighted", "uniform-literal", "all"],
+        default=None,
+        help="the reference loop's scheme (default uniform; the careful loop runs the engine's, weighted)",
+    )
     p.add_argument("--repeat", type=int, default=1, help="time every row this many times, interleaved")
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--quick", action="store_true", help="N=256, M=32, 20+5 collisions per particle")
@@ -1032,30 +1041,42 @@ def _main(argv=None):
     if a.loop != "careful":
         rows += [("reference", s) for s in schemes]
 
-    print(f"numba peer: d={a.dim} alpha={a.alpha} N={a.particles} M={a.realisations} xi={a.xi} "
-          f"relax={a.relax} + measure={a.collisions} coll/particle, float64, "
-          f"{get_num_threads()} threads on {os.cpu_count()} CPUs")
-    hdr = (f"{'loop':>9} {'scheme':>15} {'seconds':>8} {'candidates/s':>13} {'collisions/s':>13} "
-           f"{'cand/cpu-s':>11} {'coll/cpu-s':>11} {'accept':>6} {'viol':>5} "
-           f"{'T/T_s-1':>16} {'a2':>18} {'a2_s(theory)':>12} {'load':>5}")
+    print(
+        f"numba peer: d={a.dim} alpha={a.alpha} N={a.particles} M={a.realisations} xi={a.xi} "
+        f"relax={a.relax} + measure={a.collisions} coll/particle, float64, "
+        f"{get_num_threads()} threads on {os.cpu_count()} CPUs"
+    )
+    hdr = (
+        f"{'loop':>9} {'scheme':>15} {'seconds':>8} {'candidates/s':>13} {'collisions/s':>13} "
+        f"{'cand/cpu-s':>11} {'coll/cpu-s':>11} {'accept':>6} {'viol':>5} "
+        f"{'T/T_s-1':>16} {'a2':>18} {'a2_s(theory)':>12} {'load':>5}"
+    )
     print(hdr)
-    for rep in range(max(1, a.repeat)):
+    for _rep in range(max(1, a.repeat)):
         res = []
         for lp, s in rows:
-            r = run_peer(a.alpha, a.dim, a.particles, a.realisations, a.xi, a.collisions, a.seed, a.relax,
-                         scheme=s, loop=lp)
+            r = run_peer(
+                a.alpha, a.dim, a.particles, a.realisations, a.xi, a.collisions, a.seed, a.relax, scheme=s, loop=lp
+            )
             res.append(r)
             dT = f"{r['T_mean'] / r['T_theory'] - 1:+.5f}±{r['T_err'] / r['T_theory']:.5f}"
             da2 = f"{r['a2']:.5f}±{r['a2_err']:.5f}"
-            print(f"{lp:>9} {r['scheme']:>15} {r['seconds']:8.2f} {r['candidates_per_s']:13.4g} "
-                  f"{r['collisions_per_s']:13.4g} {r['candidates_per_cpu_s']:11.4g} {r['collisions_per_cpu_s']:11.4g} "
-                  f"{r['acceptance']:6.3f} {r['majorant_violations']:5.0f} {dT:>16} {da2:>18} "
-                  f"{r['a2_theory']:12.5f} {r['load_avg']:5.2f}")
+            print(
+                f"{lp:>9} {r['scheme']:>15} {r['seconds']:8.2f} {r['candidates_per_s']:13.4g} "
+                f"{r['collisions_per_s']:13.4g} {r['candidates_per_cpu_s']:11.4g} {r['collisions_per_cpu_s']:11.4g} "
+                f"{r['acceptance']:6.3f} {r['majorant_violations']:5.0f} {dT:>16} {da2:>18} "
+                f"{r['a2_theory']:12.5f} {r['load_avg']:5.2f}"
+            )
         if len(res) > 1 and rows[0][0] == "careful":
             c = res[0]
-            print("   careful / reference, accepted collisions per s (wall, CPU): " + "; ".join(
-                f"{r['scheme']} {c['collisions_per_s'] / r['collisions_per_s']:.2f}, "
-                f"{c['collisions_per_cpu_s'] / r['collisions_per_cpu_s']:.2f}" for r in res[1:]))
+            print(
+                "   careful / reference, accepted collisions per s (wall, CPU): "
+                + "; ".join(
+                    f"{r['scheme']} {c['collisions_per_s'] / r['collisions_per_s']:.2f}, "
+                    f"{c['collisions_per_cpu_s'] / r['collisions_per_cpu_s']:.2f}"
+                    for r in res[1:]
+                )
+            )
     print("rates: whole run (relaxation included) after compilation; /s = wall clock, /cpu-s = process CPU time;")
     print("    load: os.getloadavg() 1-min after the row; viol: candidates with |g| > g_max")
     print("T: about the centre of mass, N-1 normalised; a2: per-realisation estimator (1.5), time-averaged,")

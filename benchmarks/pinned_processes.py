@@ -43,14 +43,46 @@ def _child(a):
     sys.stdin.readline()
     r = bench(**kw, collisions=a.collisions, relax_collisions=a.relax)
     r["devices_in_process"] = len(jax.devices())
-    print(json.dumps({k: r[k] for k in ("candidates_per_s", "collisions_per_s", "seconds", "cpu_seconds",
-                                        "a2", "a2_err", "devices", "devices_in_process")}), flush=True)
+    print(
+        json.dumps(
+            {
+                k: r[k]
+                for k in (
+                    "candidates_per_s",
+                    "collisions_per_s",
+                    "seconds",
+                    "cpu_seconds",
+                    "a2",
+                    "a2_err",
+                    "devices",
+                    "devices_in_process",
+                )
+            }
+        ),
+        flush=True,
+    )
 
 
 def _launch(args, pin, realisations, seed):
-    cmd = [sys.executable, os.path.abspath(__file__), "--child", "--alpha", str(args.alpha), "--dim", str(args.dim),
-           "--particles", str(args.particles), "--realisations", str(realisations), "--seed", str(seed),
-           "--collisions", str(args.collisions), "--relax", str(args.relax)]
+    cmd = [
+        sys.executable,
+        os.path.abspath(__file__),
+        "--child",
+        "--alpha",
+        str(args.alpha),
+        "--dim",
+        str(args.dim),
+        "--particles",
+        str(args.particles),
+        "--realisations",
+        str(realisations),
+        "--seed",
+        str(seed),
+        "--collisions",
+        str(args.collisions),
+        "--relax",
+        str(args.relax),
+    ]
     if pin is not None:
         cmd += ["--pin", str(pin)]
     env = dict(os.environ)
@@ -115,23 +147,44 @@ def main(argv=None):
         for pinned in (False, True):
             load = os.getloadavg()[0]
             acc, cand, wall, a2 = _round(a, cores, pinned)
-            rows.append(dict(round=k, config="pinned processes" if pinned else "default (one process)",
-                             processes=len(cores) if pinned else 1, accepted_per_s=acc, candidates_per_s=cand,
-                             timed_wall_s=wall, load=load, a2=a2))
+            rows.append(
+                dict(
+                    round=k,
+                    config="pinned processes" if pinned else "default (one process)",
+                    processes=len(cores) if pinned else 1,
+                    accepted_per_s=acc,
+                    candidates_per_s=cand,
+                    timed_wall_s=wall,
+                    load=load,
+                    a2=a2,
+                )
+            )
     best = {c: max(r["accepted_per_s"] for r in rows if r["config"] == c) for c in {r["config"] for r in rows}}
-    summary = dict(cores=len(cores), particles=a.particles, realisations=a.realisations, dim=a.dim, alpha=a.alpha,
-                   rows=rows, best=best, ratio_best=best["pinned processes"] / best["default (one process)"],
-                   date=time.strftime("%Y-%m-%d %H:%M UTC", time.gmtime()))
+    summary = dict(
+        cores=len(cores),
+        particles=a.particles,
+        realisations=a.realisations,
+        dim=a.dim,
+        alpha=a.alpha,
+        rows=rows,
+        best=best,
+        ratio_best=best["pinned processes"] / best["default (one process)"],
+        date=time.strftime("%Y-%m-%d %H:%M UTC", time.gmtime()),
+    )
     if a.json:
         print(json.dumps(summary, indent=1))
         return 0
-    print(f"heated steady state, d = {a.dim}, alpha = {a.alpha}, N = {a.particles}, {a.realisations} realisations, "
-          f"{len(cores)} cores, {summary['date']}")
+    print(
+        f"heated steady state, d = {a.dim}, alpha = {a.alpha}, N = {a.particles}, {a.realisations} realisations, "
+        f"{len(cores)} cores, {summary['date']}"
+    )
     print("| round | configuration | processes | accepted/s | candidates/s | timed wall s | load |")
     print("|---|---|---|---|---|---|---|")
     for r in rows:
-        print(f"| {r['round']} | {r['config']} | {r['processes']} | {r['accepted_per_s']:.3g} | "
-              f"{r['candidates_per_s']:.3g} | {r['timed_wall_s']:.2f} | {r['load']:.2f} |")
+        print(
+            f"| {r['round']} | {r['config']} | {r['processes']} | {r['accepted_per_s']:.3g} | "
+            f"{r['candidates_per_s']:.3g} | {r['timed_wall_s']:.2f} | {r['load']:.2f} |"
+        )
     print(f"best of {a.rounds}: pinned / default = {summary['ratio_best']:.2f}")
     return 0
 

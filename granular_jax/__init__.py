@@ -11,22 +11,20 @@ diffrax (`sonine`), and ensemble DSMC (`granular_jax.dsmc`).
 from . import theory as theory
 from .cores import use_all_cores as use_all_cores
 from .precision import float64 as float64
-from .programme import (
-    Drive as Drive,
-    Duration as Duration,
-    GaussianKick as GaussianKick,
-    MatchTemperature as MatchTemperature,
-    Maxwellian as Maxwellian,
-    Programme as Programme,
-    ProgrammeError as ProgrammeError,
-    RescaleTo as RescaleTo,
-    SavedState as SavedState,
-    SonineState as SonineState,
-    Stage as Stage,
-    SteadyState as SteadyState,
-    TemperatureCrossing as TemperatureCrossing,
-    kovacs_programme as kovacs_programme,
-)
+from .programme import Drive as Drive
+from .programme import Duration as Duration
+from .programme import GaussianKick as GaussianKick
+from .programme import MatchTemperature as MatchTemperature
+from .programme import Maxwellian as Maxwellian
+from .programme import Programme as Programme
+from .programme import ProgrammeError as ProgrammeError
+from .programme import RescaleTo as RescaleTo
+from .programme import SavedState as SavedState
+from .programme import SonineState as SonineState
+from .programme import Stage as Stage
+from .programme import SteadyState as SteadyState
+from .programme import TemperatureCrossing as TemperatureCrossing
+from .programme import kovacs_programme as kovacs_programme
 from .result import KovacsResult as KovacsResult
 
 __version__ = "0.1.0"

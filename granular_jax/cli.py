@@ -146,14 +146,16 @@ def _kovacs_text(r):
     ex = r["extremum"]
     A2 = r["A2_ini"]
     lines = [
-        f"Kovacs {r['programme']['meta']['protocol']} programme, engine {r['engine']}, alpha = {r['alpha']}, d = {r['dim']}",
+        f"Kovacs {r['programme']['meta']['protocol']} programme, engine {r['engine']}, alpha = {r['alpha']}, d = {r['dim']}",  # noqa: E501 (a message or table row read whole)
         ("  A2(t_w) undefined (a2_s = 0 at alpha_c)" if A2 is None else f"  A2(t_w) = {A2:.6g}")
         + (f" +- {r['A2_ini_err']:.2g}" if r.get("A2_ini_err") is not None else ""),
     ]
     if ex.get("tau") is not None:
         err = f" +- {ex['beta_minus_1_err']:.2e}" if ex.get("beta_minus_1_err") is not None else ""
         kind = "maximum" if ex["beta_minus_1"] > 0 else "minimum"
-        lines.append(f"  extremum of beta - 1: {ex['beta_minus_1']:.4e}{err} at tau - tau_w = {ex['tau']:.4f} ({kind} of beta)")
+        lines.append(
+            f"  extremum of beta - 1: {ex['beta_minus_1']:.4e}{err} at tau - tau_w = {ex['tau']:.4f} ({kind} of beta)"
+        )
     elif A2 is None:
         lines.append("  no hump: a2_s = 0 at alpha_c, so a2(t_w) = a2_s and beta stays 1")
     else:
@@ -173,9 +175,15 @@ def _sweep(args):
         engine=args.engine,
         alphas=tuple(args.alpha),
         protocol=args.protocol,
-        temperature_ratios=tuple(args.temperature_ratio) if args.temperature_ratio else ((0.0,) if args.protocol == "cooling" else (math.inf,)),
+        temperature_ratios=tuple(args.temperature_ratio)
+        if args.temperature_ratio
+        else ((0.0,) if args.protocol == "cooling" else (math.inf,)),
         tau_ws=tuple(args.tau_w) if args.tau_w else None,
-        temperature_changes=(tuple(args.temperature_change) if args.temperature_change else (None if args.tau_w else ((0.01,) if args.protocol == "cooling" else (2.0,)))),
+        temperature_changes=(
+            tuple(args.temperature_change)
+            if args.temperature_change
+            else (None if args.tau_w else ((0.01,) if args.protocol == "cooling" else (2.0,)))
+        ),
         particles=tuple(args.particles),
         realisations=tuple(args.realisations),
         dim=args.dim,
@@ -184,8 +192,13 @@ def _sweep(args):
         seed=args.seed,
         dtype=args.dtype,
     )
-    ds = run_sweep(spec, args.out, scheduler="dask" if args.dask else "serial",
-                   dask_address=None if args.dask in (None, "local") else args.dask, n_workers=args.workers)
+    ds = run_sweep(
+        spec,
+        args.out,
+        scheduler="dask" if args.dask else "serial",
+        dask_address=None if args.dask in (None, "local") else args.dask,
+        n_workers=args.workers,
+    )
     ok = int((ds["status"] == "ok").sum())
     return {
         "out": args.out,
@@ -216,8 +229,14 @@ def _fit_b(args):
 
     window = tuple(args.window) if args.window else None
     a2s = _a2_steady_choice(args)
-    fit_kw = dict(window=window, fit_a2_ini=args.fit_a2_ini, n_bootstrap=args.bootstrap, seed=args.seed,
-                  a2_steady=a2s, a2_steady_err=args.a2_steady_err)
+    fit_kw = dict(
+        window=window,
+        fit_a2_ini=args.fit_a2_ini,
+        n_bootstrap=args.bootstrap,
+        seed=args.seed,
+        a2_steady=a2s,
+        a2_steady_err=args.a2_steady_err,
+    )
     if args.from_file:
         f = fit_B_saved_run(args.from_file if len(args.from_file) > 1 else args.from_file[0], **fit_kw)
     else:
@@ -262,10 +281,12 @@ def _a2_steady_choice(args):
 
 
 def _fit_b_text(d):
-    how = {"fitted": "fitted", "calibration": "fixed to the calibration's", "given": "fixed to the given"}.get(d.get("a2_steady_source"), "")
+    how = {"fitted": "fitted", "calibration": "fixed to the calibration's", "given": "fixed to the given"}.get(
+        d.get("a2_steady_source"), ""
+    )
     return [
-        f"B = {d['B']:.4f} +- {d['B_err']:.4f} ({d['error_method']}); (eq:B) gives {d['B_eqB']:.4f}, (1.15) {d['B_gmt12']:.4f}",
-        f"a2_s ({how}) = {d['a2_steady_fit']:.5f} +- {d['a2_steady_fit_err']:.5f}; chi2/dof = {d['chi2_dof']:.2f}; window tau in {d['window']}",
+        f"B = {d['B']:.4f} +- {d['B_err']:.4f} ({d['error_method']}); (eq:B) gives {d['B_eqB']:.4f}, (1.15) {d['B_gmt12']:.4f}",  # noqa: E501 (a message or table row read whole)
+        f"a2_s ({how}) = {d['a2_steady_fit']:.5f} +- {d['a2_steady_fit_err']:.5f}; chi2/dof = {d['chi2_dof']:.2f}; window tau in {d['window']}",  # noqa: E501 (a message or table row read whole)
         f"exponential (2.8b) cross-check: B = {d['B_exponential']}",
     ]
 
@@ -302,18 +323,30 @@ def _plot(args):
 def _add_programme_options(k):
     k.add_argument("--protocol", choices=("cooling", "heating"), default="cooling")
     k.add_argument(
-        "--temperature-ratio", type=_float("temperature-ratio"), default=None,
+        "--temperature-ratio",
+        type=_float("temperature-ratio"),
+        default=None,
         help="R = T_s(xi1)/T_s(xi0): [0, 1) cooling, (1, inf] heating; 'inf' accepted (default 0 cooling, inf heating)",
     )
     w = k.add_mutually_exclusive_group()
-    w.add_argument("--tau-w", type=_float("tau-w"), default=None, help="window length in tau (1.18) of xi1 (0 < R < inf)")
-    w.add_argument("--temperature-change", type=_float("temperature-change"), default=None,
-                   help="F = T(t_w)/T_s(xi0), strictly between R and 1 (default 0.01 if R = 0, 2 if R = inf, sqrt(R) otherwise)")
+    w.add_argument(
+        "--tau-w", type=_float("tau-w"), default=None, help="window length in tau (1.18) of xi1 (0 < R < inf)"
+    )
+    w.add_argument(
+        "--temperature-change",
+        type=_float("temperature-change"),
+        default=None,
+        help="F = T(t_w)/T_s(xi0), strictly between R and 1 (default 0.01 if R = 0, 2 if R = inf, sqrt(R) otherwise)",
+    )
     k.add_argument("--tau-max", type=_float("tau-max"), default=5.0, help="output range after t_w in tau (default 5)")
     k.add_argument("--outputs", type=int, default=201, help="number of output times (default 201)")
-    k.add_argument("--s-max", type=_float("s-max"), default=None,
-                   help="dsmc only: outputs after t_w on a grid of collisions per particle s = 2 n_acc/N from 0 to "
-                        "S (instead of tau; --tau-max is then unused); the final stage ends at s = S")
+    k.add_argument(
+        "--s-max",
+        type=_float("s-max"),
+        default=None,
+        help="dsmc only: outputs after t_w on a grid of collisions per particle s = 2 n_acc/N from 0 to "
+        "S (instead of tau; --tau-max is then unused); the final stage ends at s = S",
+    )
 
 
 def _was_interrupted(result):
@@ -324,7 +357,9 @@ def _was_interrupted(result):
 
 
 def build_parser():
-    p = _Parser(prog="granular-jax", description="Memory effect in uniformly heated granular gases (Trizac & Prados 2014).")
+    p = _Parser(
+        prog="granular-jax", description="Memory effect in uniformly heated granular gases (Trizac & Prados 2014)."
+    )
     sub = p.add_subparsers(dest="command", required=True, parser_class=_Parser)
 
     t = sub.add_parser("theory", help="closed-form first-Sonine coefficients at one alpha")
@@ -350,21 +385,43 @@ def build_parser():
     k.set_defaults(func=_kovacs, text=_kovacs_text)
 
     fb = sub.add_parser("fit-b", help="fit B (and a2_s) to the kurtosis decay after t_w of a DSMC run")
-    fb.add_argument("--alpha", type=_float("alpha"), default=None, help="restitution coefficient in [0, 1] (not with --from)")
+    fb.add_argument(
+        "--alpha", type=_float("alpha"), default=None, help="restitution coefficient in [0, 1] (not with --from)"
+    )
     fb.add_argument("--dim", type=_dim, default=2)
     _add_programme_options(fb)
     dsmc_commands.add_dsmc_options(fb)
-    fb.add_argument("--from", dest="from_file", metavar="FILE", nargs="+", default=None,
-                    help="a run saved by `kovacs --engine dsmc --out FILE` (no new simulation); several runs of the "
-                         "same experiment with different seeds are pooled into one ensemble")
-    fb.add_argument("--window", type=_float("window"), nargs=2, metavar=("TAU_LO", "TAU_HI"), default=None,
-                    help="fit window in tau after t_w (default [0, 3/(4B)] with B of (eq:B))")
+    fb.add_argument(
+        "--from",
+        dest="from_file",
+        metavar="FILE",
+        nargs="+",
+        default=None,
+        help="a run saved by `kovacs --engine dsmc --out FILE` (no new simulation); several runs of the "
+        "same experiment with different seeds are pooled into one ensemble",
+    )
+    fb.add_argument(
+        "--window",
+        type=_float("window"),
+        nargs=2,
+        metavar=("TAU_LO", "TAU_HI"),
+        default=None,
+        help="fit window in tau after t_w (default [0, 3/(4B)] with B of (eq:B))",
+    )
     fb.add_argument("--fit-a2-ini", action="store_true", help="also fit a2(t_w)")
-    fb.add_argument("--a2-steady", default="free", metavar="{free,calibration,VALUE}",
-                    help="a2_s: fitted with B (free, the default), fixed to the steady a2 the run's calibration "
-                         "measured (calibration; its error is propagated), or fixed to VALUE")
-    fb.add_argument("--a2-steady-err", type=_float("a2-steady-err"), default=0.0,
-                    help="standard error of a fixed --a2-steady VALUE, propagated into B_err (default 0)")
+    fb.add_argument(
+        "--a2-steady",
+        default="free",
+        metavar="{free,calibration,VALUE}",
+        help="a2_s: fitted with B (free, the default), fixed to the steady a2 the run's calibration "
+        "measured (calibration; its error is propagated), or fixed to VALUE",
+    )
+    fb.add_argument(
+        "--a2-steady-err",
+        type=_float("a2-steady-err"),
+        default=0.0,
+        help="standard error of a fixed --a2-steady VALUE, propagated into B_err (default 0)",
+    )
     fb.add_argument("--bootstrap", type=int, default=200, help="bootstrap resamples of realisations (default 200)")
     fb.add_argument("--json", action="store_true")
     fb.set_defaults(func=_fit_b, text=_fit_b_text)
@@ -374,8 +431,13 @@ def build_parser():
     sw.add_argument("--alpha", type=_float("alpha"), nargs="+", required=True)
     sw.add_argument("--dim", type=_dim, default=2)
     sw.add_argument("--protocol", choices=("cooling", "heating"), default="cooling")
-    sw.add_argument("--temperature-ratio", type=_float("temperature-ratio"), nargs="+", default=None,
-                    help="R values (default 0 for cooling, inf for heating)")
+    sw.add_argument(
+        "--temperature-ratio",
+        type=_float("temperature-ratio"),
+        nargs="+",
+        default=None,
+        help="R values (default 0 for cooling, inf for heating)",
+    )
     sww = sw.add_mutually_exclusive_group()
     sww.add_argument("--tau-w", type=_float("tau-w"), nargs="+", default=None)
     sww.add_argument("--temperature-change", type=_float("temperature-change"), nargs="+", default=None)
@@ -386,8 +448,14 @@ def build_parser():
     sw.add_argument("--tau-max", type=_float("tau-max"), default=3.0)
     sw.add_argument("--outputs", type=int, default=61)
     sw.add_argument("--out", required=True, metavar="DIR", help="sweep folder (rerun the same command to resume)")
-    sw.add_argument("--dask", nargs="?", const="local", default=None, metavar="ADDRESS",
-                    help="run points on a Dask cluster: a scheduler address, or a local cluster if omitted")
+    sw.add_argument(
+        "--dask",
+        nargs="?",
+        const="local",
+        default=None,
+        metavar="ADDRESS",
+        help="run points on a Dask cluster: a scheduler address, or a local cluster if omitted",
+    )
     sw.add_argument("--workers", type=int, default=2, help="local Dask cluster size (default 2)")
     sw.add_argument("--json", action="store_true")
     sw.set_defaults(func=_sweep, text=_sweep_text)
@@ -422,9 +490,9 @@ def main(argv=None):
     from .cores import use_all_cores
 
     use_all_cores()  # one CPU device per core, before JAX starts (granular_jax.cores)
-    from .programme import ProgrammeError
-
     import equinox as eqx
+
+    from .programme import ProgrammeError
 
     try:
         if args.command == "fit-b" and args.from_file is None and args.alpha is None:
@@ -444,13 +512,19 @@ def main(argv=None):
         return 2
     except eqx.EquinoxRuntimeError as e:
         # A solver that gave up (e.g. max_steps at an extreme input): say which, in one line.
-        lines = [ln.strip() for ln in str(e).splitlines() if ln.strip() and not ln.strip().startswith(("File", "Above", "Below", "-"))]
+        lines = [
+            ln.strip()
+            for ln in str(e).splitlines()
+            if ln.strip() and not ln.strip().startswith(("File", "Above", "Below", "-"))
+        ]
         msg = next((ln for ln in lines if "equinox.EquinoxRuntimeError" in ln), lines[0] if lines else "solver failure")
         msg = msg.replace("equinox.EquinoxRuntimeError: ", "")
         sys.stderr.write(f"granular-jax {args.command}: error: the numerical solver failed for these inputs: {msg}\n")
         return 2
     except ArithmeticError as e:
-        sys.stderr.write(f"granular-jax {args.command}: error: arithmetic failure for these inputs ({type(e).__name__}: {e})\n")
+        sys.stderr.write(
+            f"granular-jax {args.command}: error: arithmetic failure for these inputs ({type(e).__name__}: {e})\n"
+        )
         return 2
     except KeyboardInterrupt:
         sys.stderr.write(f"granular-jax {args.command}: interrupted\n")

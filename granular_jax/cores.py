@@ -59,8 +59,9 @@ def use_all_cores(cores: int | None = None) -> int:
     import jax
 
     n = available_cores() if cores is None else int(cores)
-    user_set = ("xla_force_host_platform_device_count" in os.environ.get("XLA_FLAGS", "")
-                or (cores is None and "JAX_NUM_CPU_DEVICES" in os.environ))
+    user_set = "xla_force_host_platform_device_count" in os.environ.get("XLA_FLAGS", "") or (
+        cores is None and "JAX_NUM_CPU_DEVICES" in os.environ
+    )
     if not backend_started() and not user_set:
         jax.config.update("jax_num_cpu_devices", n)
     try:
@@ -83,5 +84,6 @@ def default_devices() -> list:
         _ADVISED["done"] = True
         sys.stderr.write(
             f"granular-jax: DSMC on {len(devs)} CPU device(s) of {available_cores()} cores; for all cores call "
-            "granular_jax.use_all_cores() right after importing granular_jax, before any JAX computation\n")
+            "granular_jax.use_all_cores() right after importing granular_jax, before any JAX computation\n"
+        )
     return devs

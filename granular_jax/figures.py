@@ -35,11 +35,11 @@ from matplotlib.figure import Figure
 
 from . import theory
 from .kovacs import kovacs, optimal_waiting_time, run_programme, window_A2_curve, window_A2_limit
+from .precision import float64
 from .programme import (
     Drive,
     Duration,
     GaussianKick,
-    MatchTemperature,
     Programme,
     RescaleTo,
     SteadyState,
@@ -47,7 +47,6 @@ from .programme import (
     kovacs_programme,
 )
 from .sonine import SonineModel, Tolerances, rescaled_rhs, solve_physical, solve_rescaled, solve_to_temperature
-from .precision import float64
 
 __all__ = [
     "programme_trajectory",
@@ -109,7 +108,12 @@ def programme_trajectory(programme: Programme, *, alpha: float, dim: int = 2, n:
     T = float(programme.initial.T_s)
     a2 = float(model.a2_s)
     xi0 = float(theory.drive_for_temperature(T, alpha, dim))
-    ts_all, T_all, a2_all, xi_all = [np.array([-t_before, 0.0])], [np.array([T, T])], [np.array([a2, a2])], [np.array([xi0, xi0])]
+    ts_all, T_all, a2_all, xi_all = (
+        [np.array([-t_before, 0.0])],
+        [np.array([T, T])],
+        [np.array([a2, a2])],
+        [np.array([xi0, xi0])],
+    )
     bounds, T_s_list = [], []
     t0 = 0.0
     for stage in programme.stages:
@@ -161,7 +165,16 @@ def programme_trajectory(programme: Programme, *, alpha: float, dim: int = 2, n:
 
 
 @float64
-def protocol_data(alpha: float = 0.8, dim: int = 2, *, R_cool: float = 0.25, R_heat: float = 4.0, tau_w: float = 0.5, tau_max: float = 3.0, n: int = 200):
+def protocol_data(
+    alpha: float = 0.8,
+    dim: int = 2,
+    *,
+    R_cool: float = 0.25,
+    R_heat: float = 4.0,
+    tau_w: float = 0.5,
+    tau_max: float = 3.0,
+    n: int = 200,
+):
     """The cooling and heating Kovacs programmes of Fig. 1, in physical time.
 
     Default alpha = 0.8 > alpha_c: the 'normal' behaviour that the paper's
@@ -312,7 +325,9 @@ def fig_a2_ratio(data=None, **kw) -> Figure:
 
 
 @float64
-def kovacs_humps_data(alphas=(0.0, 0.3, 0.8), dim: int = 2, *, temperature_change: float = 0.01, tau_max: float = 2.0, n: int = 201):
+def kovacs_humps_data(
+    alphas=(0.0, 0.3, 0.8), dim: int = 2, *, temperature_change: float = 0.01, tau_max: float = 2.0, n: int = 201
+):
     """beta - 1 after t_w from the theory ((2.13)) and sonine ((1.17)) engines.
 
     The window is the paper's simulation protocol: free cooling (R = 0) until
@@ -368,7 +383,7 @@ def fig_kovacs_humps(data=None, **kw) -> Figure:
     axs[0].set_ylabel(r"$10^3\,(\beta-1)$")
     axs[0].legend(fontsize=8, frameon=False)
     fig.suptitle(
-        f"Kovacs humps (cooling, free-cooling window to $T(t_w)={d['temperature_change']:g}\\,T_s(\\xi_0)$, $d={d['dim']}$)",
+        f"Kovacs humps (cooling, free-cooling window to $T(t_w)={d['temperature_change']:g}\\,T_s(\\xi_0)$, $d={d['dim']}$)",  # noqa: E501 (a message or table row read whole)
         fontsize=10,
     )
     return fig
@@ -378,7 +393,9 @@ def fig_kovacs_humps(data=None, **kw) -> Figure:
 
 
 @float64
-def waiting_data(alpha: float = 0.3, dim: int = 2, protocol: str = "cooling", ratios=None, *, tau_w_max: float = 2.0, n: int = 201):
+def waiting_data(
+    alpha: float = 0.3, dim: int = 2, protocol: str = "cooling", ratios=None, *, tau_w_max: float = 2.0, n: int = 201
+):
     """A2(tau_w) for several R = T_s(xi1)/T_s(xi0), the converged limit, and the optimal tau_w*.
 
     Cooling (Fig. 6): T_s(xi0)/T_s(xi1) = 2, 4, 9, 25, 200 and the limit R -> 0.
@@ -400,7 +417,12 @@ def waiting_data(alpha: float = 0.3, dim: int = 2, protocol: str = "cooling", ra
         "protocol": protocol,
         "tau_w": tw,
         "curves": curves,
-        "limit": {"A2": np.asarray(A2_lim), "R_used": R_used, "A2_extreme": float(A2_lim[i]), "tau_w_extreme": float(tw[i])},
+        "limit": {
+            "A2": np.asarray(A2_lim),
+            "R_used": R_used,
+            "A2_extreme": float(A2_lim[i]),
+            "tau_w_extreme": float(tw[i]),
+        },
         "a2_hcs_over_a2_s": float(theory.a2_hcs(alpha, dim) / theory.a2_steady(alpha, dim)),
         "B_over_B_minus_1": float(theory.B_explicit(alpha, dim) / (theory.B_explicit(alpha, dim) - 1)),
     }
@@ -432,12 +454,16 @@ def fig_waiting_cooling(data=None, **kw) -> Figure:
         lambda R: f"$T_s(\\xi_0)/T_s(\\xi_1)={1 / R:.3g}$",
         f"$R\\to0$ (converged at $R={d['limit']['R_used']:.0e}$)",
     )
-    ax.axhline(d["a2_hcs_over_a2_s"], color="C7", ls=":", lw=1, label=f"$a_2^{{HCS}}/a_2^s={d['a2_hcs_over_a2_s']:.3f}$")
+    ax.axhline(
+        d["a2_hcs_over_a2_s"], color="C7", ls=":", lw=1, label=f"$a_2^{{HCS}}/a_2^s={d['a2_hcs_over_a2_s']:.3f}$"
+    )
     ax.axhline(d["B_over_B_minus_1"], color="C8", ls="-.", lw=0.8, label=f"$B/(B-1)={d['B_over_B_minus_1']:.3f}$")
     ax.set_ylim(0.95, d["a2_hcs_over_a2_s"] * 1.03)
-    ax.legend(fontsize=7.5, frameon=True, framealpha=0.9, edgecolor="none", loc="upper right", bbox_to_anchor=(1.0, 0.965))
+    ax.legend(
+        fontsize=7.5, frameon=True, framealpha=0.9, edgecolor="none", loc="upper right", bbox_to_anchor=(1.0, 0.965)
+    )
     ax.set_title(
-        f"Fig. 6: cooling, $\\alpha={d['alpha']:g}$; dots: optimal $\\tau_w^*$; max of $R\\to0$ curve {d['limit']['A2_extreme']:.3f}",
+        f"Fig. 6: cooling, $\\alpha={d['alpha']:g}$; dots: optimal $\\tau_w^*$; max of $R\\to0$ curve {d['limit']['A2_extreme']:.3f}",  # noqa: E501 (a message or table row read whole)
         fontsize=9,
     )
     return fig
@@ -462,7 +488,9 @@ def fig_waiting_heating(data=None, **kw) -> Figure:
 
 
 @float64
-def waiting_alphas_data(alphas=(0.0, 0.3, 0.5, 0.8, 0.9), dim: int = 2, R: float = 1 / 25, *, tau_w_max: float = 2.0, n: int = 201):
+def waiting_alphas_data(
+    alphas=(0.0, 0.3, 0.5, 0.8, 0.9), dim: int = 2, R: float = 1 / 25, *, tau_w_max: float = 2.0, n: int = 201
+):
     """Fig. 8: A2(tau_w) for the cooling protocol at R = 1/25 and several alphas, with tau_w*."""
     tw = _tau_w_grid(tau_w_max, n)
     curves = []
@@ -497,7 +525,9 @@ def fig_waiting_alphas(data=None, **kw) -> Figure:
 
 
 @float64
-def optimal_waiting_time_data(alpha: float = 0.3, dim: int = 2, *, n: int = 25, R_min: float = 1e-6, R_max: float = 1e4):
+def optimal_waiting_time_data(
+    alpha: float = 0.3, dim: int = 2, *, n: int = 25, R_min: float = 1e-6, R_max: float = 1e4
+):
     """tau_w*(R) and t_w*(R) for cooling (R_min..0.8) and heating (1.25..R_max).
 
     t_w* = 2 tau_w* / (zeta0 sqrt(R)) with T_s(xi0) = 1: as R -> 0 tau_w* -> 0
@@ -533,7 +563,13 @@ def fig_optimal_waiting_time(data=None, **kw) -> Figure:
     c = d["cooling"]
     p = d["cooling_small_R_exponent"]
     Rf = np.geomspace(c["R"][0], c["R"][d["cooling_fit_points"] - 1] * 100, 20)
-    a2.loglog(Rf, 3 * c["t_w_star"][0] * (Rf / c["R"][0]) ** p, "k--", lw=1, label=f"fit over smallest $R$: $\\propto R^{{{p:.2f}}}$ (shifted)")
+    a2.loglog(
+        Rf,
+        3 * c["t_w_star"][0] * (Rf / c["R"][0]) ** p,
+        "k--",
+        lw=1,
+        label=f"fit over smallest $R$: $\\propto R^{{{p:.2f}}}$ (shifted)",
+    )
     for ax in (a1, a2):
         ax.axvline(1, color="0.6", lw=0.6)
         ax.set_xlabel(r"$R=T_s(\xi_1)/T_s(\xi_0)$")
@@ -585,7 +621,17 @@ def hump_sign_grid(alphas, xi_ratios, dim: int = 2, *, tau_w: float = 0.5, tau_m
 
 
 @float64
-def phase_diagram_data(dim: int = 2, *, n_alpha: int = 49, n_xi: int = 40, xi_min: float = 0.1, xi_max: float = 10.0, tau_w: float = 0.5, n_tau: int = 201, n_bisect: int = 20):
+def phase_diagram_data(
+    dim: int = 2,
+    *,
+    n_alpha: int = 49,
+    n_xi: int = 40,
+    xi_min: float = 0.1,
+    xi_max: float = 10.0,
+    tau_w: float = 0.5,
+    n_tau: int = 201,
+    n_bisect: int = 20,
+):
     """Fig. 9: the sign of the T hump on a grid of alpha in [0, 0.98] and xi1/xi0 (log grid, 1 excluded).
 
     `alpha_flip[j]`: the alpha where the sign flips at xi_ratio[j], bisected to ~1e-7.
@@ -664,7 +710,9 @@ def fig_phase_diagram(data=None, **kw) -> Figure:
 
 
 @float64
-def reference_state_data(alpha: float = 0.3, dim: int = 2, *, temperature_change: float = 0.01, tau_max: float = 10.0, n: int = 501):
+def reference_state_data(
+    alpha: float = 0.3, dim: int = 2, *, temperature_change: float = 0.01, tau_max: float = 10.0, n: int = 501
+):
     """Fig. 10: a2 - a2_s and beta - 1 after t_w up to tau_max, with (2.17)/(2.15) and (2.21).
 
     The state at t_w is the sonine engine's (cooling, R = 0 free-cooling window
@@ -675,13 +723,25 @@ def reference_state_data(alpha: float = 0.3, dim: int = 2, *, temperature_change
     `slope_linear` is the exact slow-eigenvector slope (A2-1)/(beta-1) of the
     linearised (1.17), which differs from -64 gamma at O(a2_s).
     """
-    res = kovacs(alpha=alpha, dim=dim, protocol="cooling", temperature_ratio=0.0, temperature_change=temperature_change, tau_max=5.0, engine="sonine")
+    res = kovacs(
+        alpha=alpha,
+        dim=dim,
+        protocol="cooling",
+        temperature_ratio=0.0,
+        temperature_change=temperature_change,
+        tau_max=5.0,
+        engine="sonine",
+    )
     model = SonineModel.from_alpha(alpha, dim)
     a2s, B = float(model.a2_s), float(model.B)
     u0 = res.meta["a2_ini"] - a2s
     dA2 = u0 / a2s
     ts = np.linspace(0.0, tau_max, n)
-    ys = np.asarray(solve_rescaled(model, jnp.asarray([0.0, u0]), jnp.asarray(ts), tol=Tolerances(rtol=1e-11, atol=1e-30, max_steps=200000)))
+    ys = np.asarray(
+        solve_rescaled(
+            model, jnp.asarray([0.0, u0]), jnp.asarray(ts), tol=Tolerances(rtol=1e-11, atol=1e-30, max_steps=200000)
+        )
+    )
     x, u = ys[:, 0], ys[:, 1]
     asym_u = a2s * np.asarray(theory.A2_long_time(ts, dA2, a2s, B))  # a2 - a2_s = a2_s (A2 - 1), (2.17) with (2.15)
     zeroth_u = u0 * np.exp(-4 * B * ts)  # (2.8b)
@@ -756,7 +816,15 @@ def fig_reference_state(data=None, **kw) -> Figure:
 
 
 @float64
-def table2_rows(alphas=(0.9, 0.3), dim: int = 2, *, R_cool: float = 1 / 25, R_heat: float = 25.0, tau_w: float = 0.25, engine: str = "sonine"):
+def table2_rows(
+    alphas=(0.9, 0.3),
+    dim: int = 2,
+    *,
+    R_cool: float = 1 / 25,
+    R_heat: float = 25.0,
+    tau_w: float = 0.25,
+    engine: str = "sonine",
+):
     """Table II's rows, every entry from a computed Kovacs run (`kovacs`, engine `engine`).
 
     For each protocol and alpha: the inelasticity ("low" if alpha > alpha_c),
@@ -769,7 +837,9 @@ def table2_rows(alphas=(0.9, 0.3), dim: int = 2, *, R_cool: float = 1 / 25, R_he
     rows = []
     for protocol, R in (("cooling", R_cool), ("heating", R_heat)):
         for a in alphas:
-            r = kovacs(alpha=a, dim=dim, protocol=protocol, temperature_ratio=R, tau_w=tau_w, engine=engine, tau_max=3.0)
+            r = kovacs(
+                alpha=a, dim=dim, protocol=protocol, temperature_ratio=R, tau_w=tau_w, engine=engine, tau_max=3.0
+            )
             a2_ini, a2_s = r.meta["a2_ini"], r.meta["a2_steady"]
             diss_ini = float(theory.relative_velocity_moment(3, a2_ini))
             diss_s = float(theory.relative_velocity_moment(3, a2_s))
@@ -809,7 +879,7 @@ def table2_markdown(rows=None, **kw) -> str:
     for r in rows:
         Rtxt = f"{r['R']:g}" if r["R"] >= 1 else f"1/{1 / r['R']:g}"
         lines.append(
-            f"| {r['protocol']} | \"{r['inelasticity']}\" | {r['alpha_vs_alpha_c'].replace('alpha_c', ' α_c')} |"
+            f'| {r["protocol"]} | "{r["inelasticity"]}" | {r["alpha_vs_alpha_c"].replace("alpha_c", " α_c")} |'
             f" {r['sign_a2_ini_minus_a2_s']} | {r['dissipation']} | {r['T_hump']} | {r['kovacs_effect']} |"
             f" α = {r['alpha']:g}, R = {Rtxt} | {r['a2_ini_minus_a2_s']:+.3e} |"
             f" {r['beta_minus_1_extremum']:+.3e} ({r['tau_extremum']:.3f}) |"
@@ -817,6 +887,6 @@ def table2_markdown(rows=None, **kw) -> str:
     note = (
         "\n\nGenerated by `scripts/reproduce_theory_figures.py` from `granular_jax.figures.table2_rows`: "
         "each entry comes from a sonine-engine Kovacs run (window of tau_w = "
-        f"{rows[0].get('tau_w', 0.25) if rows else ''} in the scale of xi1); alpha_c = 1/sqrt(2) = {theory.ALPHA_C:.4f}.\n"
+        f"{rows[0].get('tau_w', 0.25) if rows else ''} in the scale of xi1); alpha_c = 1/sqrt(2) = {theory.ALPHA_C:.4f}.\n"  # noqa: E501 (a message or table row read whole)
     )
     return head + "\n".join(lines) + note

@@ -38,10 +38,20 @@ import numpy as np
 import optimistix as optx
 
 from . import theory
-from .sonine import SonineModel, Tolerances, solve_rescaled
 from .precision import float64
+from .sonine import SonineModel, Tolerances, solve_rescaled
 
-__all__ = ["BFit", "fit_B", "fit_B_saved_run", "decay_from_saved_run", "decay_from_saved_runs", "default_window", "model_a2", "fit_exponential", "loss"]
+__all__ = [
+    "BFit",
+    "fit_B",
+    "fit_B_saved_run",
+    "decay_from_saved_run",
+    "decay_from_saved_runs",
+    "default_window",
+    "model_a2",
+    "fit_exponential",
+    "loss",
+]
 
 
 def default_window(B_guess: float) -> tuple[float, float]:
@@ -62,7 +72,9 @@ def model_a2(params, tau, a2_ini, *, fit_a2_ini=False, tol=FIT_TOL, forward_mode
     B, a2s = params[0], params[1]
     a0 = params[2] if fit_a2_ini else a2_ini
     m = SonineModel(zeta0=jnp.ones_like(B), a2_s=a2s, B=B, zeta0_B=B)  # zeta0 is unused by (1.17)
-    ys = solve_rescaled(m, jnp.stack([jnp.zeros_like(B), a0 - a2s]), tau, tol=tol, forward_mode=forward_mode, throw=throw)
+    ys = solve_rescaled(
+        m, jnp.stack([jnp.zeros_like(B), a0 - a2s]), tau, tol=tol, forward_mode=forward_mode, throw=throw
+    )
     ys = jnp.where(jnp.isfinite(ys), ys, 1e10)  # a trial that blew up: a huge residual, not a NaN
     return a2s + ys[:, 1]
 
@@ -91,7 +103,12 @@ def _solve_one(params0, tau, a2, err, a2_ini, fit_a2_ini: bool, a2s_fixed=None):
     # B to 1e-6 relative is far below any statistical error; tighter stalls on the ODE's own rounding.
     solver = optx.LevenbergMarquardt(rtol=1e-6, atol=1e-9)
     sol = optx.least_squares(
-        _residuals, solver, params0, args=(tau, a2, err, a2_ini, fit_a2_ini, a2s_fixed), max_steps=256, throw=False,
+        _residuals,
+        solver,
+        params0,
+        args=(tau, a2, err, a2_ini, fit_a2_ini, a2s_fixed),
+        max_steps=256,
+        throw=False,
         # Jacobians by JVP (diffrax.ForwardMode): 2-3 parameters, tens of points.
     )
     return sol.value, sol.result == optx.RESULTS.successful
@@ -180,7 +197,9 @@ def _jacobian_errors(params, tau, a2, err, a2_ini, fit_a2_ini, curve_cov=None, a
         cov = H_inv @ J.T @ Cr @ J @ H_inv
     if a2s_fixed is not None and a2s_fixed_err > 0:
         # The fixed a2_s's own error (an independent measurement): d(params)/d(a2_s) = -H^-1 J^T dr/d(a2_s).
-        g = np.asarray(jax.jacfwd(lambda s: _residuals(params, (tau, a2, err, a2_ini, fit_a2_ini, s)))(jnp.asarray(a2s_fixed)))
+        g = np.asarray(
+            jax.jacfwd(lambda s: _residuals(params, (tau, a2, err, a2_ini, fit_a2_ini, s)))(jnp.asarray(a2s_fixed))
+        )
         sens = -H_inv @ J.T @ g
         cov = cov + np.outer(sens, sens) * a2s_fixed_err**2
     return np.sqrt(np.diag(cov))
@@ -246,9 +265,13 @@ def fit_B(
     a2, a2_err = np.asarray(a2, float), np.asarray(a2_err, float)
     fixed = a2_steady is not None
     if not fixed and a2_steady_err:
-        raise ValueError("a2_steady_err is only used with a fixed a2_steady (a fitted a2_s gets its error from the fit)")
+        raise ValueError(
+            "a2_steady_err is only used with a fixed a2_steady (a fitted a2_s gets its error from the fit)"
+        )
     if fixed and not (math.isfinite(float(a2_steady)) and math.isfinite(float(a2_steady_err)) and a2_steady_err >= 0):
-        raise ValueError(f"a2_steady must be finite and a2_steady_err finite and >= 0, got {a2_steady}, {a2_steady_err}")
+        raise ValueError(
+            f"a2_steady must be finite and a2_steady_err finite and >= 0, got {a2_steady}, {a2_steady_err}"
+        )
     a2s_fixed = jnp.asarray(float(a2_steady)) if fixed else None
     if a2.shape != tau.shape or a2_err.shape != tau.shape or np.any(~(a2_err > 0)):
         raise ValueError("a2 and a2_err must match tau in shape, with a2_err > 0")
@@ -290,8 +313,17 @@ def fit_B(
         Rw = R[:, :n_hi]
         curve_cov = np.cov(Rw, rowvar=False) / R.shape[0]
         curve_cov = np.where(np.outer(w, w), curve_cov, 0.0)
-    jac_err = _jacobian_errors(jnp.asarray(params), tau_j, c, e, a2_ini, fit_a2_ini, curve_cov,
-                               a2s_fixed, float(a2_steady_err) if fixed else 0.0)
+    jac_err = _jacobian_errors(
+        jnp.asarray(params),
+        tau_j,
+        c,
+        e,
+        a2_ini,
+        fit_a2_ini,
+        curve_cov,
+        a2s_fixed,
+        float(a2_steady_err) if fixed else 0.0,
+    )
     a2s_val = float(a2_steady) if fixed else float(params[1])
 
     B_err, method = float(jac_err[0]), "jacobian (independent points)"
@@ -361,7 +393,9 @@ def decay_from_saved_runs(paths):
         tau = tau.mean(axis=0)
     a2 = np.asarray(arrays[f"stage{k}_a2"], float)  # (realisations, K), as dsmc.io writes it
     if a2.ndim != 2 or a2.shape[1] != len(tau):
-        raise ValueError(f"saved run {paths}: per-realisation a2 has shape {a2.shape}, expected (realisations, {len(tau)})")
+        raise ValueError(
+            f"saved run {paths}: per-realisation a2 has shape {a2.shape}, expected (realisations, {len(tau)})"
+        )
     return tau, a2, headers
 
 
@@ -386,20 +420,38 @@ def fit_B_saved_run(path, *, a2_steady=None, a2_steady_err=None, **kw) -> BFit:
         if (header.get("result") or {}).get("output_grid") == "s":
             # an s output is the state right after a collision (event-sampled): its a2 is not the
             # time-averaged steady a2 of the calibration (an O(1/N) offset, docs/dsmc.md)
-            raise ValueError("a2_steady='calibration' needs a run on a time grid: this run's outputs are in "
-                             "collisions per particle (s), whose steady a2 sits O(1/N) off the calibration's")
+            raise ValueError(
+                "a2_steady='calibration' needs a run on a time grid: this run's outputs are in "
+                "collisions per particle (s), whose steady a2 sits O(1/N) off the calibration's"
+            )
         cal = header.get("calibration")
         if not cal or cal.get("a2_steady") is None:
             raise ValueError(f"saved run {path} holds no calibration with a measured a2_s to fix a2_s to")
         a2_steady, a2_steady_err, source = float(cal["a2_steady"]), float(cal["a2_steady_err"]), "calibration"
     elif a2_steady is not None:
         a2_steady, a2_steady_err, source = float(a2_steady), float(a2_steady_err or 0.0), "given"
-    f = fit_B(tau, per_realisation=a2, alpha=st["alpha"], dim=st["dim"], a2_steady=a2_steady,
-              a2_steady_err=a2_steady_err or 0.0, **kw)
+    f = fit_B(
+        tau,
+        per_realisation=a2,
+        alpha=st["alpha"],
+        dim=st["dim"],
+        a2_steady=a2_steady,
+        a2_steady_err=a2_steady_err or 0.0,
+        **kw,
+    )
     paths = [str(p) for p in ([path] if isinstance(path, (str, bytes)) or not hasattr(path, "__iter__") else path)]
     seeds = [h["settings"]["seed"] for h in headers]
-    f.meta.update({"from": paths[0] if len(paths) == 1 else paths, "alpha": st["alpha"], "dim": st["dim"],
-                   "particles": st["particles"], "realisations": int(a2.shape[0]),
-                   "seed": seeds[0] if len(seeds) == 1 else seeds, "runs_pooled": len(paths),
-                   "a2_steady_source": source, "calibration": header.get("calibration")})
+    f.meta.update(
+        {
+            "from": paths[0] if len(paths) == 1 else paths,
+            "alpha": st["alpha"],
+            "dim": st["dim"],
+            "particles": st["particles"],
+            "realisations": int(a2.shape[0]),
+            "seed": seeds[0] if len(seeds) == 1 else seeds,
+            "runs_pooled": len(paths),
+            "a2_steady_source": source,
+            "calibration": header.get("calibration"),
+        }
+    )
     return f

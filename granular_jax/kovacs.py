@@ -21,10 +21,9 @@ import jax.numpy as jnp
 import numpy as np
 
 from . import theory
+from .precision import float64
 from .programme import (
     SUPPORTED_DIMS,
-    check_alpha,
-    check_dim,
     Drive,
     Duration,
     GaussianKick,
@@ -37,11 +36,12 @@ from .programme import (
     SonineState,
     SteadyState,
     TemperatureCrossing,
+    check_alpha,
+    check_dim,
     kovacs_programme,
 )
 from .result import KovacsResult
 from .sonine import SonineModel, Tolerances, rescaled_extremum, solve_physical, solve_rescaled, solve_to_temperature
-from .precision import float64
 
 __all__ = [
     "run_programme",
@@ -90,7 +90,9 @@ def _initial_state(initial, model):
     if isinstance(initial, SonineState):
         return float(initial.T), float(initial.a2)
     if isinstance(initial, SavedState):
-        raise ProgrammeError("the theory and sonine engines start from SteadyState, Maxwellian or SonineState, not a saved DSMC state")
+        raise ProgrammeError(
+            "the theory and sonine engines start from SteadyState, Maxwellian or SonineState, not a saved DSMC state"
+        )
     raise ProgrammeError(f"unknown initial state {initial!r}")
 
 
@@ -121,14 +123,14 @@ def run_programme(
         raise ProgrammeError(f"engine must be 'theory' or 'sonine' here, got {engine!r}")
     if alpha == 1.0:
         raise ProgrammeError(
-            "alpha = 1 (elastic): zeta0 = 0, so the gas does not cool and the final stage has no tau scale (1.18); use alpha < 1"
+            "alpha = 1 (elastic): zeta0 = 0, so the gas does not cool and the final stage has no tau scale (1.18); use alpha < 1"  # noqa: E501 (a message or table row read whole)
         )
     model = SonineModel.from_alpha(alpha, dim, B=B, a2_s=a2_s, dtype=dtype)
     # B > 20 (alpha > ~0.97): a2 relaxes 20x faster than T moves; use the implicit solver.
     stiff = bool(float(model.B) > STIFF_B)
     if stiff and jnp.dtype(dtype) == jnp.float32:
         raise ProgrammeError(
-            f"dtype float32 cannot resolve the Sonine dynamics at alpha = {alpha} (B = {float(model.B):.3g} > {STIFF_B:g}: "
+            f"dtype float32 cannot resolve the Sonine dynamics at alpha = {alpha} (B = {float(model.B):.3g} > {STIFF_B:g}: "  # noqa: E501 (a message or table row read whole)
             "stiff, and the hump is below float32 resolution); use dtype float64"
         )
     if float(model.B) > MAX_B_SONINE:
@@ -142,7 +144,11 @@ def run_programme(
     t_w = 0.0
     notes = []
     for stage in windows:
-        T_s = stage.drive.T_s if isinstance(stage.drive, Drive) else (stage.drive.target if stage.drive.target is not None else T)
+        T_s = (
+            stage.drive.T_s
+            if isinstance(stage.drive, Drive)
+            else (stage.drive.target if stage.drive.target is not None else T)
+        )
         if alpha == 1.0 and T_s > 0:
             raise ProgrammeError("alpha = 1 with xi > 0 has no steady state (zeta0 = 0); use alpha < 1")
         xi2 = _xi2(model, T_s) if T_s > 0 else 0.0
@@ -156,9 +162,13 @@ def run_programme(
         elif isinstance(stage.end, TemperatureCrossing):
             T_c = stage.end.T
             _check_crossable(T, T_c, T_s)
-            t_end, a2_end, ok = solve_to_temperature(model, jnp.asarray(xi2, dtype), y0, jnp.asarray(T_c, dtype), tol=tol)
+            t_end, a2_end, ok = solve_to_temperature(
+                model, jnp.asarray(xi2, dtype), y0, jnp.asarray(T_c, dtype), tol=tol
+            )
             if not bool(ok):
-                raise ProgrammeError(f"T does not reach {T_c} monotonically under this drive (T_s = {T_s}); choose a crossing farther from T_s")
+                raise ProgrammeError(
+                    f"T does not reach {T_c} monotonically under this drive (T_s = {T_s}); choose a crossing farther from T_s"  # noqa: E501 (a message or table row read whole)
+                )
             T, a2 = T_c, float(a2_end)
             t_w += float(t_end)
         if isinstance(stage.action, RescaleTo):
@@ -175,10 +185,13 @@ def run_programme(
     else:
         T_s = final.drive.T_s
     if T_s <= 0 or alpha == 1.0:
-        raise ProgrammeError("the final stage needs a drive with T_s > 0 and alpha < 1 (its outputs are in tau of (1.18))")
+        raise ProgrammeError(
+            "the final stage needs a drive with T_s > 0 and alpha < 1 (its outputs are in tau of (1.18))"
+        )
     if final.output_unit != "tau":
-        raise ProgrammeError("the theory and sonine engines report the final stage in tau "
-                             "(outputs in t or s need the dsmc engine)")
+        raise ProgrammeError(
+            "the theory and sonine engines report the final stage in tau (outputs in t or s need the dsmc engine)"
+        )
     if not (isinstance(final.end, Duration) and final.end.tau is not None):
         raise ProgrammeError("the final stage must end after a Duration(tau=...) for the theory and sonine engines")
     taus = np.asarray(final.outputs if final.outputs else np.linspace(0, final.end.tau, 201))
@@ -195,15 +208,23 @@ def run_programme(
         ys = solve_rescaled(model, jnp.asarray([x0, u0], dtype), jnp.asarray(taus, dtype), tol=tol)
         bm1 = np.asarray(ys[:, 0])
         a2_out = a2s + np.asarray(ys[:, 1])
-        s_star, b_star, found = rescaled_extremum(model, jnp.asarray([x0, u0], dtype), jnp.asarray(max(tau_max, 10.0), dtype), tol=tol)
-        extremum = {"tau": float(s_star), "beta_minus_1": float(b_star)} if bool(found) else {"tau": None, "beta_minus_1": None}
+        s_star, b_star, found = rescaled_extremum(
+            model, jnp.asarray([x0, u0], dtype), jnp.asarray(max(tau_max, 10.0), dtype), tol=tol
+        )
+        extremum = (
+            {"tau": float(s_star), "beta_minus_1": float(b_star)}
+            if bool(found)
+            else {"tau": None, "beta_minus_1": None}
+        )
     else:
         if abs(x0) > 1e-12:
             notes.append("theory engine: (2.13) assumes beta(t_w) = 1; the state was not at T_s of the final drive")
         bm1 = np.asarray(theory.hump(jnp.asarray(taus, dtype), a2, a2s, model.B))
         a2_out = a2s + u0 * np.exp(-4 * float(model.B) * taus)  # (2.8b)
         s_star, b_star = theory.hump_extremum(a2, a2s, model.B)
-        extremum = {"tau": float(s_star), "beta_minus_1": float(b_star)} if u0 != 0 else {"tau": None, "beta_minus_1": None}
+        extremum = (
+            {"tau": float(s_star), "beta_minus_1": float(b_star)} if u0 != 0 else {"tau": None, "beta_minus_1": None}
+        )
     meta = {
         "alpha": alpha,
         "dim": dim,
@@ -271,7 +292,7 @@ def window_A2_curve(alpha, dim, temperature_ratio, tau_w, *, dtype=jnp.float64, 
         ts = ts[1:]
     ys = solve_rescaled(model, jnp.asarray([math.sqrt(R) - 1.0, 0.0], dtype), ts, tol=Tolerances(max_steps=100000))
     A2 = 1 + np.asarray(ys[:, 1]) / float(model.a2_s)
-    return A2[-len(np.atleast_1d(tau_w)):]
+    return A2[-len(np.atleast_1d(tau_w)) :]
 
 
 @float64
@@ -306,7 +327,11 @@ def optimal_waiting_time(alpha, dim, temperature_ratio, *, tau_max=10.0, B="expl
         raise ProgrammeError(f"temperature-ratio must be in (0, 1) or (1, inf) here, got {R}")
     model = SonineModel.from_alpha(alpha, dim, B=B)
     tau, u, found = rescaled_extremum(
-        model, jnp.asarray([math.sqrt(R) - 1.0, 0.0]), jnp.asarray(tau_max), component=1, tol=Tolerances(max_steps=100000)
+        model,
+        jnp.asarray([math.sqrt(R) - 1.0, 0.0]),
+        jnp.asarray(tau_max),
+        component=1,
+        tol=Tolerances(max_steps=100000),
     )
     if not bool(found):
         return None, None, None

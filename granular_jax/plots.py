@@ -1,9 +1,18 @@
 """Plots of results from any engine (the paper's own figures live in `figures`)."""
 
 from __future__ import annotations
+
 from .precision import float64
 
-__all__ = ["plot_hump", "save_hump_plot", "plot_sweep_humps", "plot_sweep_extrema", "plot_A2_map", "plot_B_vs_alpha", "B_fits_of_sweep"]
+__all__ = [
+    "plot_hump",
+    "save_hump_plot",
+    "plot_sweep_humps",
+    "plot_sweep_extrema",
+    "plot_A2_map",
+    "plot_B_vs_alpha",
+    "B_fits_of_sweep",
+]
 
 
 def plot_hump(results, ax=None, labels=None):
@@ -22,7 +31,9 @@ def plot_hump(results, ax=None, labels=None):
     for i, r in enumerate(results):
         label = labels[i] if labels else r.engine
         if r.beta_minus_1_err is not None:
-            ax.errorbar(r.tau, r.beta_minus_1, yerr=r.beta_minus_1_err, fmt="o", ms=3, capsize=0, alpha=0.7, label=label)
+            ax.errorbar(
+                r.tau, r.beta_minus_1, yerr=r.beta_minus_1_err, fmt="o", ms=3, capsize=0, alpha=0.7, label=label
+            )
         else:
             ax.plot(r.tau, r.beta_minus_1, "-", label=label)
         ex = r.extremum
@@ -63,8 +74,11 @@ def _fig(ax, size=(6, 4)):
 
 
 def _label(ds, i):
-    parts = [f"alpha={float(ds['alpha'][i]):g}", f"R={float(ds['temperature_ratio'][i]):g}",
-             f"{ds.attrs.get('window', 'window')}={float(ds['window_value'][i]):g}"]
+    parts = [
+        f"alpha={float(ds['alpha'][i]):g}",
+        f"R={float(ds['temperature_ratio'][i]):g}",
+        f"{ds.attrs.get('window', 'window')}={float(ds['window_value'][i]):g}",
+    ]
     if int(ds["particles"][i]):
         parts.append(f"N={int(ds['particles'][i])}, M={int(ds['realisations'][i])}")
     return ", ".join(parts)
@@ -120,7 +134,9 @@ def plot_A2_map(ds, ax=None):
 
     fig, ax = _fig(ax)
     ok = ds["status"].values.astype(str) == "ok"
-    sc = ax.scatter(ds["alpha"].values[ok], ds["window_value"].values[ok], c=ds["A2_ini"].values[ok], s=60, cmap="viridis")
+    sc = ax.scatter(
+        ds["alpha"].values[ok], ds["window_value"].values[ok], c=ds["A2_ini"].values[ok], s=60, cmap="viridis"
+    )
     fig.colorbar(sc, ax=ax, label=r"$A_2(t_w)$")
     ax.set_xlabel(r"$\alpha$")
     ax.set_ylabel(ds.attrs.get("window", "window"))
@@ -162,8 +178,14 @@ def B_fits_of_sweep(ds, window=None):
         if str(ds["status"].values[i]) != "ok" or np.any(~np.isfinite(e)) or np.any(e <= 0):
             continue
         try:
-            f = fit_B(ds["tau"].values, ds["a2"].values[i], e, alpha=float(ds["alpha"][i]), dim=int(ds.attrs.get("dim", 2)),
-                      window=window)
+            f = fit_B(
+                ds["tau"].values,
+                ds["a2"].values[i],
+                e,
+                alpha=float(ds["alpha"][i]),
+                dim=int(ds.attrs.get("dim", 2)),
+                window=window,
+            )
         except ValueError:
             continue
         out.append({"alpha": float(ds["alpha"][i]), "B": f.B, "B_err": f.B_err, "point": i})

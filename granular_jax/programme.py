@@ -204,8 +204,10 @@ class Stage:
             raise ProgrammeError(f"output_unit must be 'tau', 't' or 's', got {self.output_unit!r}")
         by_count = isinstance(self.end, Duration) and self.end.s is not None
         if by_count != (self.output_unit == "s") and (out or by_count):
-            raise ProgrammeError("outputs in s (collisions per particle) need a stage that ends after Duration(s=...), "
-                                 "and such a stage needs its outputs in s")
+            raise ProgrammeError(
+                "outputs in s (collisions per particle) need a stage that ends after Duration(s=...), "
+                "and such a stage needs its outputs in s"
+            )
         if by_count and out and out[-1] > self.end.s * (1 + 1e-12):
             raise ProgrammeError(f"outputs go to s = {out[-1]}, past the stage's end at s = {self.end.s}")
         object.__setattr__(self, "outputs", out)
@@ -330,7 +332,9 @@ def kovacs_programme(
         raise ProgrammeError(f"protocol must be 'cooling' or 'heating', got {protocol!r}")
     R = _finite_nonneg("temperature-ratio", temperature_ratio, allow_inf=True)
     if R != 0 and not math.isinf(R) and not (1e-100 <= R <= 1e100):
-        raise ProgrammeError(f"temperature-ratio must be 0, inf or within [1e-100, 1e100], got {R} (use 0 or inf for the limits)")
+        raise ProgrammeError(
+            f"temperature-ratio must be 0, inf or within [1e-100, 1e100], got {R} (use 0 or inf for the limits)"
+        )
     if protocol == "cooling" and not R < 1:
         raise ProgrammeError(f"temperature-ratio must be in [0, 1) for the cooling protocol, got {R}")
     if protocol == "heating" and not R > 1:

@@ -30,6 +30,7 @@ import traceback
 from dataclasses import dataclass
 
 import numpy as np
+
 from .precision import float64
 
 __all__ = ["SweepSpec", "run_sweep", "load_sweep", "evaluate_point", "SweepError", "point_id"]
@@ -83,7 +84,11 @@ class SweepSpec:
         return SweepSpec(**d)
 
     def points(self):
-        windows = [("tau_w", w) for w in self.tau_ws] if self.tau_ws is not None else [("temperature_change", f) for f in self.temperature_changes]
+        windows = (
+            [("tau_w", w) for w in self.tau_ws]
+            if self.tau_ws is not None
+            else [("temperature_change", f) for f in self.temperature_changes]
+        )
         Ns = self.particles if self.engine == "dsmc" else (0,)
         Ms = self.realisations if self.engine == "dsmc" else (0,)
         for a, R, (wk, wv), N, M in itertools.product(self.alphas, self.temperature_ratios, windows, Ns, Ms):
@@ -127,23 +132,38 @@ def evaluate_point(point: dict) -> dict:
         from .kovacs import run_programme
         from .programme import kovacs_programme
 
-        kw = {"tau_w": point["window_value"]} if point["window"] == "tau_w" else {"temperature_change": point["window_value"]}
-        prog = kovacs_programme(point["protocol"], point["temperature_ratio"], tau_max=point["tau_max"], n_outputs=point["outputs"], **kw)
+        kw = (
+            {"tau_w": point["window_value"]}
+            if point["window"] == "tau_w"
+            else {"temperature_change": point["window_value"]}
+        )
+        prog = kovacs_programme(
+            point["protocol"], point["temperature_ratio"], tau_max=point["tau_max"], n_outputs=point["outputs"], **kw
+        )
         if point["engine"] == "dsmc":
             from . import dsmc
 
             res = dsmc.run_programme(
-                prog, alpha=point["alpha"], dim=point["dim"], particles=point["particles"],
-                realisations=point["realisations"], key_seed=point["seed"], dtype=point["dtype"],
+                prog,
+                alpha=point["alpha"],
+                dim=point["dim"],
+                particles=point["particles"],
+                realisations=point["realisations"],
+                key_seed=point["seed"],
+                dtype=point["dtype"],
                 calibration_realisations=point.get("calibration_realisations"),
-                calibration_tau=point.get("calibration_tau"), progress=False,
+                calibration_tau=point.get("calibration_tau"),
+                progress=False,
             )
         else:
             res = run_programme(prog, alpha=point["alpha"], dim=point["dim"], engine=point["engine"])
         out = {"status": "ok", "result": res.to_dict(), "programme": prog.to_dict()}
     except Exception as e:  # recorded, not raised: one bad point must not stop the sweep
-        out = {"status": "error", "error": f"{type(e).__name__}: {str(e).splitlines()[0] if str(e) else ''}",
-               "traceback": traceback.format_exc(limit=5)}
+        out = {
+            "status": "error",
+            "error": f"{type(e).__name__}: {str(e).splitlines()[0] if str(e) else ''}",
+            "traceback": traceback.format_exc(limit=5),
+        }
     out["point"] = _json_safe(point)
     return out
 
@@ -199,15 +219,24 @@ def _open_folder(folder, spec: SweepSpec):
         if have.get("format") != FORMAT:
             raise SweepError(f"{manifest} is not a granular-jax sweep manifest")
         if have.get("spec") != want["spec"]:
-            raise SweepError(f"{folder} holds a different sweep; use a new --out folder or the same parameters to resume")
+            raise SweepError(
+                f"{folder} holds a different sweep; use a new --out folder or the same parameters to resume"
+            )
     else:
         want["versions"] = _versions()
         _atomic_write(manifest, json.dumps(want, indent=1).encode())
 
 
 @float64
-def run_sweep(spec: SweepSpec, folder: str, *, scheduler: str = "serial", dask_address: str | None = None,
-              n_workers: int = 2, progress: bool = True):
+def run_sweep(
+    spec: SweepSpec,
+    folder: str,
+    *,
+    scheduler: str = "serial",
+    dask_address: str | None = None,
+    n_workers: int = 2,
+    progress: bool = True,
+):
     """Run (or resume) a sweep into `folder`; returns the xarray Dataset of all points.
 
     `scheduler`: "serial", or "dask" (a `distributed.Client` at `dask_address`,
@@ -247,7 +276,9 @@ def run_sweep(spec: SweepSpec, folder: str, *, scheduler: str = "serial", dask_a
             if dask_address is None:
                 # each worker is one single-threaded process: the workers fill the cores, no hint to give
                 os.environ.setdefault("GRANULAR_JAX_CORES_HINT", "0")
-                cluster = LocalCluster(n_workers=n_workers, threads_per_worker=1, processes=True, dashboard_address=None)
+                cluster = LocalCluster(
+                    n_workers=n_workers, threads_per_worker=1, processes=True, dashboard_address=None
+                )
             client = Client(dask_address or cluster)
             try:
                 futures = client.map(evaluate_point, todo, pure=False)
@@ -294,7 +325,7 @@ def _combine(folder, spec):
     a2e = np.full((P, n_tau), np.nan)
     ext_tau, ext_val, ext_err, A2i, A2ie = (np.full(P, np.nan) for _ in range(5))
     status, error, programme = [], [], []
-    for i, (p, rec) in enumerate(recs):
+    for i, (_p, rec) in enumerate(recs):
         status.append(rec["status"])
         error.append(rec.get("error", ""))
         programme.append(json.dumps(rec.get("programme")))
@@ -369,7 +400,9 @@ def load_sweep(path):
     try:
         ds = xr.open_dataset(path, engine="scipy").load()
     except Exception as e:
-        raise SweepError(f"{path} is not a readable netCDF file ({type(e).__name__}); is it a granular-jax sweep.nc?") from None
+        raise SweepError(
+            f"{path} is not a readable netCDF file ({type(e).__name__}); is it a granular-jax sweep.nc?"
+        ) from None
     if ds.attrs.get("format") != FORMAT:
         raise SweepError(f"{path} is a netCDF file but not a granular-jax sweep (attribute format != {FORMAT!r})")
     return ds

@@ -11,6 +11,7 @@ import math
 
 import jax
 import jax.numpy as jnp
+
 from .precision import float64
 
 __all__ = [

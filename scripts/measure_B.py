@@ -38,12 +38,20 @@ def programme(a2_0, tau_max, n_out):
     return Programme(SonineState(T=1.0, a2=a2_0), (start, decay), {"purpose": "B from a prepared a2"})
 
 
-def measure(alpha, a2_0, *, dim, particles, realisations, seed, tau_max, n_out, outdir, cal_kw, progress,
-            quick=False):
+def measure(alpha, a2_0, *, dim, particles, realisations, seed, tau_max, n_out, outdir, cal_kw, progress, quick=False):
     t0 = time.perf_counter()
     path = Path(outdir) / f"B_start_alpha{alpha}_a2{a2_0}.npz"
-    res = run_programme(programme(a2_0, tau_max, n_out), alpha=alpha, dim=dim, particles=particles,
-                        realisations=realisations, key_seed=seed, out=path, progress=progress, **cal_kw)
+    res = run_programme(
+        programme(a2_0, tau_max, n_out),
+        alpha=alpha,
+        dim=dim,
+        particles=particles,
+        realisations=realisations,
+        key_seed=seed,
+        out=path,
+        progress=progress,
+        **cal_kw,
+    )
     wall = time.perf_counter() - t0
     tau, a2, header = decay_from_saved_run(path)
     fits = {}
@@ -51,23 +59,45 @@ def measure(alpha, a2_0, *, dim, particles, realisations, seed, tau_max, n_out, 
         try:
             f = fit_B(tau, per_realisation=a2, alpha=alpha, dim=dim, window=w)
             fits["default" if w is None else f"{w[0]}-{w[1]}"] = {
-                "B": f.B, "B_err": f.B_err, "a2_steady_fit": f.a2_steady_fit, "a2_steady_fit_err": f.a2_steady_fit_err,
-                "chi2_dof": f.chi2_dof, "window": list(f.window), "B_exponential": f.B_exponential}
+                "B": f.B,
+                "B_err": f.B_err,
+                "a2_steady_fit": f.a2_steady_fit,
+                "a2_steady_fit_err": f.a2_steady_fit_err,
+                "chi2_dof": f.chi2_dof,
+                "window": list(f.window),
+                "B_exponential": f.B_exponential,
+            }
         except ValueError as e:
             fits["default" if w is None else f"{w[0]}-{w[1]}"] = {"error": str(e)}
     cal = header["calibration"]
-    return {"alpha": alpha, "dim": dim, "a2_start": a2_0, "a2_start_measured": float(a2[:, 0].mean()),
-            "delta_start": float(a2[:, 0].mean() - cal["a2_steady"]), "particles": particles,
-            "realisations": realisations, "seed": seed, "calibration": cal, "fits": fits,
-            "B_theory_explicit": float(theory.B_explicit(alpha, dim)), "wall_s": wall,
-            "majorant_violations": res.meta["majorant_violations"], "run_file": str(path)}
+    return {
+        "alpha": alpha,
+        "dim": dim,
+        "a2_start": a2_0,
+        "a2_start_measured": float(a2[:, 0].mean()),
+        "delta_start": float(a2[:, 0].mean() - cal["a2_steady"]),
+        "particles": particles,
+        "realisations": realisations,
+        "seed": seed,
+        "calibration": cal,
+        "fits": fits,
+        "B_theory_explicit": float(theory.B_explicit(alpha, dim)),
+        "wall_s": wall,
+        "majorant_violations": res.meta["majorant_violations"],
+        "run_file": str(path),
+    }
 
 
 def main(argv=None):
     p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--alpha", type=float, nargs="+", default=[0.8])
-    p.add_argument("--a2-start", type=float, nargs="+", default=[0.09, 0.04],
-                   help="initial a2 (first-Sonine form: 0 <= a2 <= 4/(d+2))")
+    p.add_argument(
+        "--a2-start",
+        type=float,
+        nargs="+",
+        default=[0.09, 0.04],
+        help="initial a2 (first-Sonine form: 0 <= a2 <= 4/(d+2))",
+    )
     p.add_argument("--dim", type=int, default=2)
     p.add_argument("--particles", type=int, default=1024)
     p.add_argument("--realisations", type=int, default=16384)
@@ -89,17 +119,36 @@ def main(argv=None):
     rows = []
     for alpha in a.alpha:
         for a2_0 in a.a2_start:
-            r = measure(alpha, a2_0, dim=a.dim, particles=a.particles, realisations=a.realisations, seed=a.seed,
-                        tau_max=a.tau_max, n_out=a.outputs, outdir=a.outdir, cal_kw=cal_kw, progress=a.progress, quick=a.quick)
+            r = measure(
+                alpha,
+                a2_0,
+                dim=a.dim,
+                particles=a.particles,
+                realisations=a.realisations,
+                seed=a.seed,
+                tau_max=a.tau_max,
+                n_out=a.outputs,
+                outdir=a.outdir,
+                cal_kw=cal_kw,
+                progress=a.progress,
+                quick=a.quick,
+            )
             rows.append(r)
             d = r["fits"]["default"]
-            print(f"alpha={alpha} a2_0={a2_0} (delta {r['delta_start']:+.4f}): B = {d.get('B', math.nan):.4f} "
-                  f"+- {d.get('B_err', math.nan):.4f}  a2_s = {d.get('a2_steady_fit', math.nan):.5f}  "
-                  f"chi2/dof {d.get('chi2_dof', math.nan):.2f}  [{r['wall_s']:.0f} s]", flush=True)
+            print(
+                f"alpha={alpha} a2_0={a2_0} (delta {r['delta_start']:+.4f}): B = {d.get('B', math.nan):.4f} "
+                f"+- {d.get('B_err', math.nan):.4f}  a2_s = {d.get('a2_steady_fit', math.nan):.5f}  "
+                f"chi2/dof {d.get('chi2_dof', math.nan):.2f}  [{r['wall_s']:.0f} s]",
+                flush=True,
+            )
     out = Path(a.outdir) / ("B_start_quick.json" if a.quick else "B_start.json")
     old = json.loads(out.read_text()) if out.exists() and not a.quick else []
-    keep = [o for o in old if (o["alpha"], o["a2_start"], o["particles"]) not in
-            {(r["alpha"], r["a2_start"], r["particles"]) for r in rows}]
+    keep = [
+        o
+        for o in old
+        if (o["alpha"], o["a2_start"], o["particles"])
+        not in {(r["alpha"], r["a2_start"], r["particles"]) for r in rows}
+    ]
     out.write_text(json.dumps(to_json_value(keep + rows), indent=1))
     print(f"wrote {out}")
     return rows

@@ -37,16 +37,41 @@ import numpy as np
 PAPER_B_DSMC = {0.0: 1.802, 0.3: 1.920, 0.8: 2.440}  # Table I, first row: shown beside ours, never used
 
 
-def run_alpha(alpha, *, particles, realisations, F, tau_max, outputs, seed, dim=2, outdir=".", dtype="float32",
-              progress=False, window=None, n_bootstrap=200, calibration=None):
+def run_alpha(
+    alpha,
+    *,
+    particles,
+    realisations,
+    F,
+    tau_max,
+    outputs,
+    seed,
+    dim=2,
+    outdir=".",
+    dtype="float32",
+    progress=False,
+    window=None,
+    n_bootstrap=200,
+    calibration=None,
+):
     from granular_jax import dsmc
     from granular_jax.programme import kovacs_programme
 
     prog = kovacs_programme("cooling", 0.0, temperature_change=F, tau_max=tau_max, n_outputs=outputs)
     path = os.path.join(outdir, f"run_alpha{alpha}.npz")
     t0 = time.perf_counter()
-    dsmc.run_programme(prog, alpha=alpha, dim=dim, particles=particles, realisations=realisations,
-                       key_seed=seed, dtype=dtype, out=path, progress=progress, **(calibration or {}))
+    dsmc.run_programme(
+        prog,
+        alpha=alpha,
+        dim=dim,
+        particles=particles,
+        realisations=realisations,
+        key_seed=seed,
+        dtype=dtype,
+        out=path,
+        progress=progress,
+        **(calibration or {}),
+    )
     wall = time.perf_counter() - t0
     return summarise(path, wall=wall, window=window, n_bootstrap=n_bootstrap)
 
@@ -67,9 +92,15 @@ def summarise(path, *, wall=None, window=None, n_bootstrap=200):
         rd = header["result"]
         arr = lambda k: np.asarray([nan(v) for v in rd[k]], float)  # noqa: E731
         res = SimpleNamespace(  # the saved KovacsResult, as arrays
-            tau=np.asarray(rd["tau"], float), beta_minus_1=arr("beta_minus_1"), beta_minus_1_err=arr("beta_minus_1_err"),
-            a2=arr("a2"), a2_err=arr("a2_err"), extremum=rd["extremum"], A2_ini=rd.get("A2_ini"),
-            A2_ini_err=rd.get("A2_ini_err"), meta={"calibration": header["calibration"]},
+            tau=np.asarray(rd["tau"], float),
+            beta_minus_1=arr("beta_minus_1"),
+            beta_minus_1_err=arr("beta_minus_1_err"),
+            a2=arr("a2"),
+            a2_err=arr("a2_err"),
+            extremum=rd["extremum"],
+            A2_ini=rd.get("A2_ini"),
+            A2_ini_err=rd.get("A2_ini_err"),
+            meta={"calibration": header["calibration"]},
         )
         seed, realisations = header["settings"]["seed"], header["settings"]["realisations"]
         if wall is None:
@@ -77,9 +108,14 @@ def summarise(path, *, wall=None, window=None, n_bootstrap=200):
     else:
         tau_p, ps, headers = pooled_statistics(paths)
         header = headers[0]
-        res = SimpleNamespace(tau=tau_p, **{k: ps[k] for k in ("beta_minus_1", "beta_minus_1_err", "a2", "a2_err",
-                                                               "extremum", "A2_ini", "A2_ini_err")},
-                              meta={"calibration": header["calibration"]})
+        res = SimpleNamespace(
+            tau=tau_p,
+            **{
+                k: ps[k]
+                for k in ("beta_minus_1", "beta_minus_1_err", "a2", "a2_err", "extremum", "A2_ini", "A2_ini_err")
+            },
+            meta={"calibration": header["calibration"]},
+        )
         seed = [h["settings"]["seed"] for h in headers]
         realisations = sum(h["settings"]["realisations"] for h in headers)
         if wall is None:
@@ -109,7 +145,9 @@ def summarise(path, *, wall=None, window=None, n_bootstrap=200):
     tau_d, per_r, _ = decay_from_saved_runs(paths)
     m_d, e_d = per_r.mean(0), per_r.std(0, ddof=1) / math.sqrt(per_r.shape[0])
     sel = tau_d <= 3.0 / (4 * float(theory.B_explicit(alpha, dim)))
-    B_log_th, B_log_th_err = fit_exponential(tau_d[sel], m_d[sel], e_d[sel], float(theory.a2_steady(alpha, dim)), m_d[0])
+    B_log_th, B_log_th_err = fit_exponential(
+        tau_d[sel], m_d[sel], e_d[sel], float(theory.a2_steady(alpha, dim)), m_d[0]
+    )
     B_used = fit.B if fit is not None else math.nan
     improved = np.asarray(theory.hump(res.tau, a2h_th, a2s_th, B_used))
     improved_da2 = np.asarray(theory.hump(res.tau, a2_ini_meas, cal["a2_steady"], B_used))
@@ -134,7 +172,9 @@ def summarise(path, *, wall=None, window=None, n_bootstrap=200):
         "improved_theory_measured_da2_calibrated_B": improved_da2_cal.tolist(),
         "extremum": ex,
         "signal_to_noise": (abs(ex["beta_minus_1"]) / ex["beta_minus_1_err"]) if ex.get("beta_minus_1_err") else None,
-        "raw_theory_extremum": dict(zip(("tau", "beta_minus_1"), map(float, theory.hump_extremum(a2h_th, a2s_th, B_th)))),
+        "raw_theory_extremum": dict(
+            zip(("tau", "beta_minus_1"), map(float, theory.hump_extremum(a2h_th, a2s_th, B_th)))
+        ),
         "calibration": cal,
         "A2_ini": res.A2_ini,
         "A2_ini_err": res.A2_ini_err,
@@ -193,12 +233,19 @@ def plot_humps(results, path):
         if r["alpha"] > 0.7071 and r["B_fit"] is not None:
             ax.plot(tau, r["improved_theory_measured_da2"], ":", label="fitted B and measured $a_2(t_w)-a_2^s$")
             if r.get("B_fit_calibrated_a2s"):
-                ax.plot(tau, r["improved_theory_measured_da2_calibrated_B"], "-.",
-                        label=f"B = {r['B_fit_calibrated_a2s']:.3f} (calibrated $a_2^s$), measured difference")
+                ax.plot(
+                    tau,
+                    r["improved_theory_measured_da2_calibrated_B"],
+                    "-.",
+                    label=f"B = {r['B_fit_calibrated_a2s']:.3f} (calibrated $a_2^s$), measured difference",
+                )
         ax.axhline(0, color="0.6", lw=0.8)
         sn = r["signal_to_noise"]
-        ax.set_title(f"alpha = {r['alpha']}: N = {r['particles']}, M = {r['realisations']}"
-                     + (f", S/N = {sn:.1f}" if sn else ", extremum not resolved"), fontsize=9)
+        ax.set_title(
+            f"alpha = {r['alpha']}: N = {r['particles']}, M = {r['realisations']}"
+            + (f", S/N = {sn:.1f}" if sn else ", extremum not resolved"),
+            fontsize=9,
+        )
         ax.set_xlabel(r"$\tau - \tau_w$")
         ax.set_ylabel(r"$\beta - 1$")
         ax.ticklabel_format(axis="y", style="sci", scilimits=(-2, 2))
@@ -224,10 +271,22 @@ def plot_a2_decay(r, path):
     ax.errorbar(tau, a2, yerr=e, fmt="o", ms=3, label="DSMC")
     ax.plot(tau, fitted, "-", label=f"(1.17) fit: B = {r['B_fit']:.3f} ± {r['B_fit_err']:.3f}")
     if r.get("B_fit_calibrated_a2s"):
-        fc = np.asarray(model_a2(np.asarray([r["B_fit_calibrated_a2s"], r["calibration"]["a2_steady"]]), np.asarray(tau), a2[0]))
-        ax.plot(tau, fc, "--", label=f"a2_s from the calibration: B = {r['B_fit_calibrated_a2s']:.3f} ± "
-                                     f"{r['B_fit_calibrated_a2s_err']:.3f}")
-    ax.axhline(r["calibration"]["a2_steady"], ls="--", c="0.5", label=f"calibrated $a_2^s$ = {r['calibration']['a2_steady']:.4f}")
+        fc = np.asarray(
+            model_a2(np.asarray([r["B_fit_calibrated_a2s"], r["calibration"]["a2_steady"]]), np.asarray(tau), a2[0])
+        )
+        ax.plot(
+            tau,
+            fc,
+            "--",
+            label=f"a2_s from the calibration: B = {r['B_fit_calibrated_a2s']:.3f} ± "
+            f"{r['B_fit_calibrated_a2s_err']:.3f}",
+        )
+    ax.axhline(
+        r["calibration"]["a2_steady"],
+        ls="--",
+        c="0.5",
+        label=f"calibrated $a_2^s$ = {r['calibration']['a2_steady']:.4f}",
+    )
     ax.axvspan(*r["window"], color="0.9", zorder=0, label="fit window")
     ax.set_xlabel(r"$\tau - \tau_w$")
     ax.set_ylabel("$a_2$")
@@ -248,20 +307,30 @@ def plot_a2_decay(r, path):
 
 def table1_markdown(results):
     lines = [
-        "| alpha | B from DSMC (here, a2_s fitted) | B, a2_s from the calibration | B, paper's route (log-slope, a2_s of (1.10)) | B from DSMC (paper) | B from (1.15) | B from (eq:B) | (here - paper) / sigma | N x M |",
+        "| alpha | B from DSMC (here, a2_s fitted) | B, a2_s from the calibration | B, paper's route (log-slope, a2_s of (1.10)) | B from DSMC (paper) | B from (1.15) | B from (eq:B) | (here - paper) / sigma | N x M |",  # noqa: E501 (a message or table row read whole)
         "|---|---|---|---|---|---|---|---|---|",
     ]
     for r in results:
         p = r["B_paper_dsmc"]
         if r["B_fit"] is None:
-            lines.append(f"| {r['alpha']} | fit failed | | | {p} | {r['B_gmt12']:.3f} | {r['B_eqB']:.3f} | | {r['particles']} x {r['realisations']} |")
+            lines.append(
+                f"| {r['alpha']} | fit failed | | | {p} | {r['B_gmt12']:.3f} | {r['B_eqB']:.3f} | | {r['particles']} x {r['realisations']} |"  # noqa: E501 (a message or table row read whole)
+            )
             continue
         pull = f"{(r['B_fit'] - p) / r['B_fit_err']:+.1f}" if p is not None else ""
         lines.append(
             f"| {r['alpha']} | {r['B_fit']:.3f} ± {r['B_fit_err']:.3f} | "
-            + (f"{r['B_fit_calibrated_a2s']:.3f} ± {r['B_fit_calibrated_a2s_err']:.3f}" if r.get("B_fit_calibrated_a2s") else "")
+            + (
+                f"{r['B_fit_calibrated_a2s']:.3f} ± {r['B_fit_calibrated_a2s_err']:.3f}"
+                if r.get("B_fit_calibrated_a2s")
+                else ""
+            )
             + " | "
-            + (f"{r['B_log_slope_theory_a2s']:.3f} ± {r['B_log_slope_theory_a2s_err']:.3f}" if r.get("B_log_slope_theory_a2s") else "")
+            + (
+                f"{r['B_log_slope_theory_a2s']:.3f} ± {r['B_log_slope_theory_a2s_err']:.3f}"
+                if r.get("B_log_slope_theory_a2s")
+                else ""
+            )
             + f" | {p if p is not None else ''} | {r['B_gmt12']:.3f} | "
             f"{r['B_eqB']:.3f} | {pull} | {r['particles']} x {r['realisations']} |"
         )
@@ -286,7 +355,9 @@ def main(argv=None):
     ap.add_argument("--alphas", type=float, nargs="+", default=[0.0, 0.3, 0.8])
     ap.add_argument("--particles", type=int, default=1024)
     ap.add_argument("--realisations", type=int, default=4096)
-    ap.add_argument("--temperature-change", type=float, default=0.01, help="F of the free-cooling window (default 0.01)")
+    ap.add_argument(
+        "--temperature-change", type=float, default=0.01, help="F of the free-cooling window (default 0.01)"
+    )
     ap.add_argument("--tau-max", type=float, default=1.5)
     ap.add_argument("--outputs", type=int, default=61)
     ap.add_argument("--seed", type=int, default=0)
@@ -294,10 +365,19 @@ def main(argv=None):
     ap.add_argument("--outdir", default="docs/results")
     ap.add_argument("--quick", action="store_true", help="tiny size (the tests run this)")
     ap.add_argument("--progress", action="store_true")
-    ap.add_argument("--calibration-realisations", type=int, default=None,
-                    help="realisations of the T_s calibration run (default 256: c_err/(2c) ~ 1.2e-4 at N = 1024)")
-    ap.add_argument("--from-runs", nargs="+", default=None, metavar="NPZ",
-                    help="rebuild the figures and tables from runs saved earlier (no new simulation)")
+    ap.add_argument(
+        "--calibration-realisations",
+        type=int,
+        default=None,
+        help="realisations of the T_s calibration run (default 256: c_err/(2c) ~ 1.2e-4 at N = 1024)",
+    )
+    ap.add_argument(
+        "--from-runs",
+        nargs="+",
+        default=None,
+        metavar="NPZ",
+        help="rebuild the figures and tables from runs saved earlier (no new simulation)",
+    )
     args = ap.parse_args(argv)
     import granular_jax
 
@@ -309,25 +389,50 @@ def main(argv=None):
     for group in _experiments(args.from_runs or []):
         r = summarise(group)
         B0 = r["B_eqB"]
-        r["window_dependence"] = window_dependence(r["run_file"], [(0.0, 2.0 / (4 * B0)), (0.0, 3.0 / (4 * B0)), (0.0, 4.0 / (4 * B0)), (0.05, 3.0 / (4 * B0))])
+        r["window_dependence"] = window_dependence(
+            r["run_file"], [(0.0, 2.0 / (4 * B0)), (0.0, 3.0 / (4 * B0)), (0.0, 4.0 / (4 * B0)), (0.05, 3.0 / (4 * B0))]
+        )
         results.append(r)
-    for a in ([] if args.from_runs else args.alphas):
-        r = run_alpha(a, particles=args.particles, realisations=args.realisations, F=args.temperature_change,
-                      tau_max=args.tau_max, outputs=args.outputs, seed=args.seed, outdir=args.outdir,
-                      dtype=args.dtype, progress=args.progress, n_bootstrap=50 if args.quick else 200,
-                      calibration={"calibration_realisations": 32, "calibration_tau": 10.0} if args.quick else
-                      ({"calibration_realisations": args.calibration_realisations}
-                       if args.calibration_realisations else None))
+    for a in [] if args.from_runs else args.alphas:
+        r = run_alpha(
+            a,
+            particles=args.particles,
+            realisations=args.realisations,
+            F=args.temperature_change,
+            tau_max=args.tau_max,
+            outputs=args.outputs,
+            seed=args.seed,
+            outdir=args.outdir,
+            dtype=args.dtype,
+            progress=args.progress,
+            n_bootstrap=50 if args.quick else 200,
+            calibration={"calibration_realisations": 32, "calibration_tau": 10.0}
+            if args.quick
+            else (
+                {"calibration_realisations": args.calibration_realisations} if args.calibration_realisations else None
+            ),
+        )
         B0 = r["B_eqB"]
-        r["window_dependence"] = [] if args.quick else window_dependence(
-            r["run_file"], [(0.0, 2.0 / (4 * B0)), (0.0, 3.0 / (4 * B0)), (0.0, 4.0 / (4 * B0)), (0.05, 3.0 / (4 * B0))],
+        r["window_dependence"] = (
+            []
+            if args.quick
+            else window_dependence(
+                r["run_file"],
+                [(0.0, 2.0 / (4 * B0)), (0.0, 3.0 / (4 * B0)), (0.0, 4.0 / (4 * B0)), (0.05, 3.0 / (4 * B0))],
+            )
         )
         results.append(r)
         ex = r["extremum"]
-        hump = (f"hump {ex['beta_minus_1']:.3e} ± {ex['beta_minus_1_err']:.1e} at tau = {ex['tau']:.3f}"
-                if ex.get("beta_minus_1") is not None else f"hump not resolved ({ex.get('fit_status')})")
-        print(f"alpha = {a}: B = {r['B_fit']} ± {r['B_fit_err']} (paper DSMC {r['B_paper_dsmc']}), {hump}, "
-              f"{r['wall_s']:.0f} s", file=sys.stderr)
+        hump = (
+            f"hump {ex['beta_minus_1']:.3e} ± {ex['beta_minus_1_err']:.1e} at tau = {ex['tau']:.3f}"
+            if ex.get("beta_minus_1") is not None
+            else f"hump not resolved ({ex.get('fit_status')})"
+        )
+        print(
+            f"alpha = {a}: B = {r['B_fit']} ± {r['B_fit_err']} (paper DSMC {r['B_paper_dsmc']}), {hump}, "
+            f"{r['wall_s']:.0f} s",
+            file=sys.stderr,
+        )
     humps = [r for r in results if r["alpha"] < 0.7071]
     if humps:
         plot_humps(humps, os.path.join(args.outdir, "fig3_humps.png"))
@@ -340,7 +445,12 @@ def main(argv=None):
     from granular_jax.result import to_json_value
 
     with open(os.path.join(args.outdir, "results.json"), "w") as f:
-        json.dump(to_json_value({"argv": sys.argv[1:] if argv is None else argv, "results": results}), f, indent=1, allow_nan=False)
+        json.dump(
+            to_json_value({"argv": sys.argv[1:] if argv is None else argv, "results": results}),
+            f,
+            indent=1,
+            allow_nan=False,
+        )
     print(table1_markdown(results))
     return results
 

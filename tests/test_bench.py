@@ -18,8 +18,26 @@ def _parser():
 
 
 def test_bench_command_keys_and_positivity(capsys):
-    args = _parser().parse_args(["bench", "--alpha", "0.3", "--dim", "2", "--particles", "16", "--realisations", "4",
-                                 "--collisions", "1", "--relax-collisions", "0.5", "--seed", "1", "--json"])
+    args = _parser().parse_args(
+        [
+            "bench",
+            "--alpha",
+            "0.3",
+            "--dim",
+            "2",
+            "--particles",
+            "16",
+            "--realisations",
+            "4",
+            "--collisions",
+            "1",
+            "--relax-collisions",
+            "0.5",
+            "--seed",
+            "1",
+            "--json",
+        ]
+    )
     d = json.loads(json.dumps(args.func(args)))
     for k in KEYS:
         assert k in d and d[k] > 0, k

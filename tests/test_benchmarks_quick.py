@@ -11,6 +11,7 @@ import os
 import subprocess
 import sys
 from pathlib import Path
+
 import pytest
 
 ROOT = Path(__file__).resolve().parent.parent
@@ -21,8 +22,9 @@ def _run(script, *args, timeout=300):
     env = dict(os.environ)
     env.pop("XLA_FLAGS", None)  # one host device, as the scripts are run by hand
     env["GRANULAR_JAX_CACHE"] = ""
-    p = subprocess.run([sys.executable, str(BENCH / script), *args], cwd=ROOT, env=env, capture_output=True,
-                       text=True, timeout=timeout)
+    p = subprocess.run(
+        [sys.executable, str(BENCH / script), *args], cwd=ROOT, env=env, capture_output=True, text=True, timeout=timeout
+    )
     assert p.returncode == 0, p.stderr[-3000:]
     return p.stdout
 
@@ -32,7 +34,7 @@ def _table(text, first_header):
     lines = text.splitlines()
     start = next(i for i, ln in enumerate(lines) if ln.startswith(f"| {first_header} |"))
     rows = []
-    for ln in lines[start + 2:]:
+    for ln in lines[start + 2 :]:
         if not ln.startswith("|"):
             break
         rows.append([c.strip() for c in ln.strip("|").split("|")])

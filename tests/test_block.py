@@ -37,16 +37,32 @@ def _programme():
         SteadyState(T_s=1.0, relax_tau=0.3),
         (
             Stage(Drive(0.0), TemperatureCrossing(0.5), action=RescaleTo(0.5), name="window"),  # adapt + cross
-            Stage(Drive(0.5), Duration(s=3.0), outputs=(0.5, 1.0, 2.0, 3.0), output_unit="s", action=GaussianKick(1.5),
-                  name="s-grid"),  # count stops
+            Stage(
+                Drive(0.5),
+                Duration(s=3.0),
+                outputs=(0.5, 1.0, 2.0, 3.0),
+                output_unit="s",
+                action=GaussianKick(1.5),
+                name="s-grid",
+            ),  # count stops
             Stage(Drive(1.5), Duration(tau=0.2), outputs=(0.05, 0.1, 0.2), name="final"),  # output times
         ),
     )
 
 
 def _run(K, *, N=32, scheme="lazy", g_max0=None, devices=ONE, R=5, group_size=None):
-    r = Runner(alpha=0.3, dim=2, particles=N, realisations=R, seed=7, progress=False, scheme=scheme,
-               candidates_per_step=K, devices=devices, group_size=group_size)
+    r = Runner(
+        alpha=0.3,
+        dim=2,
+        particles=N,
+        realisations=R,
+        seed=7,
+        progress=False,
+        scheme=scheme,
+        candidates_per_step=K,
+        devices=devices,
+        group_size=group_size,
+    )
     if g_max0 is not None:  # a majorant far too low: raises at every turn
         init = r.init_velocities
 

@@ -36,8 +36,23 @@ def test_theory_at_alpha_one_is_standard_json(capsys):
 def test_kovacs_json_contract_and_plot(capsys, tmp_path):
     png = tmp_path / "hump.png"
     code, out, err = run(
-        capsys, "kovacs", "--alpha", "0.3", "--protocol", "cooling", "--temperature-ratio", "0",
-        "--temperature-change", "0.01", "--engine", "sonine", "--tau-max", "3", "--json", "--plot", str(png),
+        capsys,
+        "kovacs",
+        "--alpha",
+        "0.3",
+        "--protocol",
+        "cooling",
+        "--temperature-ratio",
+        "0",
+        "--temperature-change",
+        "0.01",
+        "--engine",
+        "sonine",
+        "--tau-max",
+        "3",
+        "--json",
+        "--plot",
+        str(png),
     )
     assert code == 0, err
     d = json.loads(out)
@@ -49,8 +64,21 @@ def test_kovacs_json_contract_and_plot(capsys, tmp_path):
 
 
 def test_kovacs_heating_inf_and_alpha_c_null(capsys):
-    code, out, _ = run(capsys, "kovacs", "--alpha", "0.3", "--protocol", "heating", "--temperature-ratio", "inf",
-                       "--temperature-change", "2", "--engine", "theory", "--json")
+    code, out, _ = run(
+        capsys,
+        "kovacs",
+        "--alpha",
+        "0.3",
+        "--protocol",
+        "heating",
+        "--temperature-ratio",
+        "inf",
+        "--temperature-change",
+        "2",
+        "--engine",
+        "theory",
+        "--json",
+    )
     assert code == 0
     d = json.loads(out)
     assert d["extremum"]["beta_minus_1"] < 0 and 0 < d["A2_ini"] < 1
@@ -74,7 +102,10 @@ def test_kovacs_heating_inf_and_alpha_c_null(capsys):
         (["kovacs", "--alpha", "0.3", "--temperature-ratio", "0", "--tau-w", "1"], "tau-w needs"),
         (["kovacs", "--alpha", "abc"], "alpha must be a number"),
         (["kovacs", "--alpha", "0.9999999"], "too close to 1"),
-        (["kovacs", "--alpha", "0.3", "--protocol", "heating", "--temperature-ratio", "1e300", "--tau-w", "1"], "[1e-100, 1e100]"),
+        (
+            ["kovacs", "--alpha", "0.3", "--protocol", "heating", "--temperature-ratio", "1e300", "--tau-w", "1"],
+            "[1e-100, 1e100]",
+        ),
         (["kovacs", "--alpha", "0.3", "--temperature-ratio", "0.04", "--tau-w", "1e4"], "solver failed"),
         (["kovacs", "--alpha", "0.3", "--tau-max", "0"], "tau-max must be in (0, inf)"),
         (["theory", "--alpha", "0.3", "--dim", "2.0"], "dim must be one of (2, 3)"),
@@ -94,7 +125,11 @@ def test_bad_input_is_one_line_and_exit_2(capsys, argv, needle):
 
 def test_defaults_follow_protocol_and_ratio(capsys):
     # R defaults to 0 (cooling) or inf (heating); F to 0.01, 2 or sqrt(R): never contradicting what was typed.
-    for argv in (["--temperature-ratio", "0.5"], ["--protocol", "heating"], ["--protocol", "heating", "--temperature-ratio", "1.5"]):
+    for argv in (
+        ["--temperature-ratio", "0.5"],
+        ["--protocol", "heating"],
+        ["--protocol", "heating", "--temperature-ratio", "1.5"],
+    ):
         code, out, err = run(capsys, "kovacs", "--alpha", "0.3", "--engine", "theory", "--json", *argv)
         assert code == 0, err
         d = json.loads(out)
@@ -102,9 +137,15 @@ def test_defaults_follow_protocol_and_ratio(capsys):
 
 
 def test_python_dash_m_entry_point():
-    p = subprocess.run([sys.executable, "-m", "granular_jax", "theory", "--alpha", "0.8", "--json"],
-                       capture_output=True, text=True, timeout=120)
+    p = subprocess.run(
+        [sys.executable, "-m", "granular_jax", "theory", "--alpha", "0.8", "--json"],
+        capture_output=True,
+        text=True,
+        timeout=120,
+    )
     assert p.returncode == 0
     assert json.loads(p.stdout)["a2_steady"] < 0
-    p = subprocess.run([sys.executable, "-m", "granular_jax", "theory", "--alpha", "2"], capture_output=True, text=True, timeout=120)
+    p = subprocess.run(
+        [sys.executable, "-m", "granular_jax", "theory", "--alpha", "2"], capture_output=True, text=True, timeout=120
+    )
     assert p.returncode == 2 and len(p.stderr.strip().splitlines()) == 1

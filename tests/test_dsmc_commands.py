@@ -60,8 +60,10 @@ def test_kovacs_from_args_honours_out(tmp_path, monkeypatch):
     p.add_argument("--dim", type=int, default=2)
     commands.add_dsmc_options(p)
     f = tmp_path / "k.npz"
-    a = p.parse_args(f"--alpha 0.3 --particles 16 --realisations 3 --calibration-realisations 4 "
-                     f"--calibration-tau 1 --out {f} --no-progress".split())
+    a = p.parse_args(
+        f"--alpha 0.3 --particles 16 --realisations 3 --calibration-realisations 4 "
+        f"--calibration-tau 1 --out {f} --no-progress".split()
+    )
     prog = kovacs_programme("cooling", 0.0, temperature_change=0.5, tau_max=0.2, n_outputs=5, relax_tau=0.5)
     res = commands.kovacs_from_args(prog, a)
     d = res.to_dict()
@@ -79,11 +81,15 @@ def test_dsmc_kovacs_json_has_every_key_of_the_sonine_engine(capsys, monkeypatch
     from granular_jax.cli import main
 
     monkeypatch.setenv("GRANULAR_JAX_CACHE", "")
-    common = "kovacs --alpha 0.3 --dim 2 --protocol cooling --temperature-ratio 0 --temperature-change 0.5 " \
-             "--tau-max 0.2 --outputs 5 --json"
+    common = (
+        "kovacs --alpha 0.3 --dim 2 --protocol cooling --temperature-ratio 0 --temperature-change 0.5 "
+        "--tau-max 0.2 --outputs 5 --json"
+    )
     keys = {}
-    for engine, extra in (("sonine", ""), ("dsmc", " --particles 16 --realisations 4 --calibration-realisations 4 "
-                                                    "--calibration-tau 1 --no-progress")):
+    for engine, extra in (
+        ("sonine", ""),
+        ("dsmc", " --particles 16 --realisations 4 --calibration-realisations 4 --calibration-tau 1 --no-progress"),
+    ):
         assert main((common + f" --engine {engine}" + extra).split()) == 0
         keys[engine] = json.loads(capsys.readouterr().out)
     s, d = keys["sonine"], keys["dsmc"]

@@ -16,8 +16,19 @@ CAL = {"c": 0.9, "c_err": 1e-3, "a2_steady": 0.06, "a2_steady_err": 1e-3}
 
 
 def _run(prog, R=6, chunk=20000, devices=None, out=None, N=64):
-    return run_programme(prog, alpha=0.3, dim=2, particles=N, realisations=R, key_seed=4, calibration=CAL,
-                         progress=False, chunk=chunk, devices=devices, out=out)
+    return run_programme(
+        prog,
+        alpha=0.3,
+        dim=2,
+        particles=N,
+        realisations=R,
+        key_seed=4,
+        calibration=CAL,
+        progress=False,
+        chunk=chunk,
+        devices=devices,
+        out=out,
+    )
 
 
 def test_outputs_sit_exactly_on_the_s_grid_and_do_not_depend_on_chunks_or_devices(tmp_path):
@@ -62,8 +73,10 @@ def test_free_cooling_rate_per_collision_on_the_s_grid():
     from granular_jax.dsmc.runner import Runner
 
     N, R, alpha, d = 512, 48, 0.3, 2
-    prog = Programme(Maxwellian(1.0), (Stage(Drive(0.0), Duration(s=4.0), outputs=(0.0, 2.0, 3.0, 4.0),
-                                             output_unit="s", name="cool"),))
+    prog = Programme(
+        Maxwellian(1.0),
+        (Stage(Drive(0.0), Duration(s=4.0), outputs=(0.0, 2.0, 3.0, 4.0), output_unit="s", name="cool"),),
+    )
     r = Runner(alpha=alpha, dim=d, particles=N, realisations=R, seed=8, progress=False)
     rec = execute(prog, r, None)[0]
     np.testing.assert_array_equal(rec["s"], np.broadcast_to([0.0, 2.0, 3.0, 4.0], (R, 4)))
@@ -100,8 +113,10 @@ def test_s_grid_validation_and_engines():
 
 def test_cli_s_max(capsys, monkeypatch):
     monkeypatch.setenv("GRANULAR_JAX_CACHE", "")
-    argv = ("kovacs --alpha 0.3 --engine dsmc --particles 32 --realisations 4 --temperature-change 0.1 --s-max 1 "
-            "--outputs 3 --calibration-realisations 4 --calibration-tau 1 --no-progress --json").split()
+    argv = (
+        "kovacs --alpha 0.3 --engine dsmc --particles 32 --realisations 4 --temperature-change 0.1 --s-max 1 "
+        "--outputs 3 --calibration-realisations 4 --calibration-tau 1 --no-progress --json"
+    ).split()
     assert main(argv) == 0
     out = json.loads(capsys.readouterr().out)
     assert out["output_grid"] == "s" and out["collisions_per_particle"] == [0.0, 0.5, 1.0]

@@ -51,8 +51,8 @@ def test_interrupted_kovacs_keeps_its_outputs(monkeypatch, tmp_path):
 
 
 def test_interrupt_in_the_window_gives_no_curve_and_no_saved_state(monkeypatch, tmp_path):
-    from granular_jax.programme import SavedState, Programme, Stage, Drive, Duration
     from granular_jax.dsmc import io
+    from granular_jax.programme import Drive, Duration, Programme, SavedState, Stage
 
     p = kovacs_programme("cooling", 0.0, temperature_change=0.1, tau_max=1.0, n_outputs=11, relax_tau=1.0)
     _interrupt_after(monkeypatch, 1)  # during the window (after the relaxation)
@@ -61,8 +61,15 @@ def test_interrupt_in_the_window_gives_no_curve_and_no_saved_state(monkeypatch, 
     assert res.meta["interrupted"] and res.tau.size == 0 and res.A2_ini is None
     assert "final_velocities" not in io.load_run(f)
     with pytest.raises(ValueError, match="interrupted"):
-        run_programme(Programme(SavedState(str(f)), (Stage(Drive(1.0), Duration(tau=0.1)),)), alpha=0.3, dim=2,
-                      particles=32, realisations=4, calibration=CAL, progress=False)
+        run_programme(
+            Programme(SavedState(str(f)), (Stage(Drive(1.0), Duration(tau=0.1)),)),
+            alpha=0.3,
+            dim=2,
+            particles=32,
+            realisations=4,
+            calibration=CAL,
+            progress=False,
+        )
 
 
 def test_interrupted_cli_prints_the_partial_result_and_exits_130(monkeypatch, capsys):

@@ -64,7 +64,9 @@ def test_mulhi_exact_and_words_uniform():
     assert abs(u.mean() - 0.5) < 5 * math.sqrt(1 / 12 / u.size)
     assert abs(np.corrcoef(u[:-1], u[1:])[0, 1]) < 5 / math.sqrt(u.size)
     # keys: realisation r's key does not depend on how many are made
-    np.testing.assert_array_equal(np.asarray(rng.realisation_keys(5, 0, 3)), np.asarray(rng.realisation_keys(5, 0, 12))[:3])
+    np.testing.assert_array_equal(
+        np.asarray(rng.realisation_keys(5, 0, 3)), np.asarray(rng.realisation_keys(5, 0, 12))[:3]
+    )
 
 
 @pytest.mark.parametrize(
@@ -99,8 +101,13 @@ def test_float32_clock_is_k_times_dt_after_many_candidates():
     r = Runner(alpha=0.3, dim=2, particles=N, realisations=R, seed=3, progress=False, chunk=100000)
     r.init_velocities("maxwellian", T=1.0)
     dt = time_per_candidate(np.float32(G), N, 2)
-    r.state = engine.eqx_replace(r.state, g_max=jnp.full((R,), G, jnp.float32), t=jnp.full((R,), dt, jnp.float32),
-                                 t_ref=jnp.zeros((R,), jnp.float32), k_cand=jnp.ones((R,), jnp.int32))
+    r.state = engine.eqx_replace(
+        r.state,
+        g_max=jnp.full((R,), G, jnp.float32),
+        t=jnp.full((R,), dt, jnp.float32),
+        t_ref=jnp.zeros((R,), jnp.float32),
+        k_cand=jnp.ones((R,), jnp.int32),
+    )
     r.set_drive(0.0)
     r.start_stage()
     r.run_until(3e5 * dt)

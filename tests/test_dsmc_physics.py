@@ -199,8 +199,12 @@ def test_heated_steady_state_small():
 def test_heated_steady_state_against_theory(alpha, d):
     N = 1024
     out = steady(alpha=alpha, dim=d, particles=N, realisations=64, seed=7, tau=40.0, progress=False)
-    print("steady", alpha, d, {k: out[k] for k in ("T", "T_err", "a2", "a2_err", "a2_bias_corrected", "a2_theory",
-                                                   "c", "c_err", "wall_s")})
+    print(
+        "steady",
+        alpha,
+        d,
+        {k: out[k] for k in ("T", "T_err", "a2", "a2_err", "a2_bias_corrected", "a2_theory", "c", "c_err", "wall_s")},
+    )
     assert abs(out["T"] - 1) < 0.01
     a2_th = float(theory.a2_steady(alpha, d))
     assert abs(out["a2_bias_corrected"] - a2_th) < max(0.1 * abs(a2_th), 0.002) + 3 * out["a2_err"]
@@ -214,17 +218,35 @@ def test_free_cooling_large(alpha, d, rel):
     # and the cooling rate agrees with the first-Sonine rate form evaluated at the measured a2 to 1e-3.
     # See docs/dsmc.md ("Free cooling at alpha = 0.8, d = 2").
     out = cool(alpha=alpha, dim=d, particles=1024, realisations=64, seed=9, progress=False)
-    print("cool", alpha, d, {k: out[k] for k in ("a2", "a2_err", "a2_bias_corrected", "a2_hcs_theory", "cooling_rate",
-                                                 "cooling_rate_err", "cooling_rate_collisions", "cooling_rate_sonine",
-                                                 "wall_s")})
+    print(
+        "cool",
+        alpha,
+        d,
+        {
+            k: out[k]
+            for k in (
+                "a2",
+                "a2_err",
+                "a2_bias_corrected",
+                "a2_hcs_theory",
+                "cooling_rate",
+                "cooling_rate_err",
+                "cooling_rate_collisions",
+                "cooling_rate_sonine",
+                "wall_s",
+            )
+        },
+    )
     _check_cool(out, rel)
 
 
 @pytest.mark.slow
 def test_noise_schemes_agree():
     # a2_s and c of the exact lazy noise and of the paper's kicks (N_c = 1 at N = 1024)
-    outs = {sch: steady(alpha=0.3, dim=2, particles=1024, realisations=64, seed=21, tau=40.0, scheme=sch,
-                        progress=False) for sch in ("lazy", "kicks")}
+    outs = {
+        sch: steady(alpha=0.3, dim=2, particles=1024, realisations=64, seed=21, tau=40.0, scheme=sch, progress=False)
+        for sch in ("lazy", "kicks")
+    }
     for sch, o in outs.items():
         print("scheme", sch, {k: o[k] for k in ("a2", "a2_err", "c", "c_err")})
     la, ki = outs["lazy"], outs["kicks"]

@@ -96,8 +96,9 @@ def test_changing_alpha_xi_or_seed_does_not_retrace():
 def test_save_load_and_saved_state(tmp_path):
     prog = Programme(Maxwellian(1.0), (Stage(Drive(1.0), Duration(t=0.2), outputs=(0.0, 0.1, 0.2), output_unit="t"),))
     f = tmp_path / "run.npz"
-    res = run_programme(prog, alpha=0.5, dim=2, particles=16, realisations=6, key_seed=2, calibration=CAL, out=f,
-                        progress=False)
+    res = run_programme(
+        prog, alpha=0.5, dim=2, particles=16, realisations=6, key_seed=2, calibration=CAL, out=f, progress=False
+    )
     run = io.load_run(f)
     h = run["header"]
     assert h["format"] == io.FORMAT and h["settings"]["particles"] == 16 and h["calibration"]["c"] == CAL["c"]
@@ -115,11 +116,24 @@ def test_save_load_and_saved_state(tmp_path):
 
 def test_bad_programmes_raise():
     with pytest.raises(ValueError):
-        run_programme(kovacs_programme("cooling", 0.0, temperature_change=0.5), alpha=1.0, dim=2, particles=8,
-                      realisations=2, progress=False)
+        run_programme(
+            kovacs_programme("cooling", 0.0, temperature_change=0.5),
+            alpha=1.0,
+            dim=2,
+            particles=8,
+            realisations=2,
+            progress=False,
+        )
     with pytest.raises(ValueError):
-        run_programme(kovacs_programme("cooling", 0.0, temperature_change=0.5), alpha=0.3, dim=5, particles=8,
-                      realisations=2, calibration=CAL, progress=False)
+        run_programme(
+            kovacs_programme("cooling", 0.0, temperature_change=0.5),
+            alpha=0.3,
+            dim=5,
+            particles=8,
+            realisations=2,
+            calibration=CAL,
+            progress=False,
+        )
     never = Programme(Maxwellian(1.0), (Stage(Drive(2.0), TemperatureCrossing(0.5)),))
     with pytest.raises(ProgrammeError):
         run_programme(never, alpha=0.3, dim=2, particles=8, realisations=2, calibration=CAL, progress=False)
@@ -138,10 +152,10 @@ def small_cal():
 
 def _hump(protocol, R, F, N=256, tau_max=1.5, cal=None, seed=1, relax_tau=3.0, n_outputs=31):
     Rr = 0.0 if protocol == "cooling" else math.inf
-    p = kovacs_programme(protocol, Rr, temperature_change=F, tau_max=tau_max, n_outputs=n_outputs,
-                         relax_tau=relax_tau)
-    return run_programme(p, alpha=0.3, dim=2, particles=N, realisations=R, key_seed=seed, calibration=cal,
-                         progress=False)
+    p = kovacs_programme(protocol, Rr, temperature_change=F, tau_max=tau_max, n_outputs=n_outputs, relax_tau=relax_tau)
+    return run_programme(
+        p, alpha=0.3, dim=2, particles=N, realisations=R, key_seed=seed, calibration=cal, progress=False
+    )
 
 
 def test_kovacs_hump_small(small_cal, tmp_path):
@@ -155,8 +169,9 @@ def test_kovacs_hump_small(small_cal, tmp_path):
     # a2_HCS = 0.1524 (tolerance 0.030).
     f = tmp_path / "hump.npz"
     p = kovacs_programme("cooling", 0.0, temperature_change=0.01, tau_max=1.0, n_outputs=21, relax_tau=2.0)
-    res = run_programme(p, alpha=0.3, dim=2, particles=256, realisations=1000, key_seed=1, calibration=small_cal,
-                        progress=False, out=f)
+    res = run_programme(
+        p, alpha=0.3, dim=2, particles=256, realisations=1000, key_seed=1, calibration=small_cal, progress=False, out=f
+    )
     run = io.load_run(f)
     T = run["stage2_T"]  # (R, K): stages are relax, window, final
     h = np.asarray(theory.hump_shape(res.tau, theory.B_explicit(0.3, 2)))
@@ -205,14 +220,19 @@ def test_kicks_drive_change_matches_lazy():
     # window (T/F = 1.46 at tau = 0.25 here against 0.97 for lazy). Tolerance: at every output after t_w
     # |T_kicks - T_lazy| / F < 4 combined standard errors (hypot of the two T_err, ~0.04-0.07).
     p = kovacs_programme("cooling", 0.0, temperature_change=0.1, tau_max=1.0, n_outputs=5, relax_tau=1.0)
-    res = {s: run_programme(p, alpha=0.3, dim=2, particles=64, realisations=16, key_seed=3, calibration=CAL,
-                            progress=False, scheme=s) for s in ("lazy", "kicks")}
+    res = {
+        s: run_programme(
+            p, alpha=0.3, dim=2, particles=64, realisations=16, key_seed=3, calibration=CAL, progress=False, scheme=s
+        )
+        for s in ("lazy", "kicks")
+    }
     Tl, Tk = (np.asarray(res[s].T) / 0.1 for s in ("lazy", "kicks"))
     el, ek = (np.asarray(res[s].meta["T_err"]) / 0.1 for s in ("lazy", "kicks"))
     np.testing.assert_allclose(Tk[0], 1.0, rtol=1e-5)
     diff = np.abs(Tk[1:] - Tl[1:])
     tol = 4 * np.hypot(el[1:], ek[1:])
     assert np.all(diff < tol), (Tl, Tk, tol)
+
 
 @pytest.mark.slow
 def test_kovacs_hump_signal_to_noise():
@@ -261,13 +281,35 @@ def test_extremum_fit_outside_the_grid_or_at_its_bound_gives_none():
     g = np.random.default_rng(0)
     y = 1e-3 * s * np.exp(-2.5 * s)
     T = T_s / (1 + y[None, :]) ** 2 * (1 + 1e-5 * g.standard_normal((R, s.size)))
-    final = {"T_s": T_s, "t": s * 2 / (float(theory.zeta0(0.3, 2)) * math.sqrt(T_s)), "T": T,
-             "a2": np.full((R, s.size), 0.06), "s": np.zeros((R, s.size)), "a2_start": np.full(R, 0.06)}
-    runner = types.SimpleNamespace(alpha=0.3, dim=2, N=256, R=R, seed=0, dtype="float32", scheme="lazy",
-                                   candidates=0, majorant_violations=lambda: 0, majorant_adaptations=lambda: 0,
-                                   block=1, interrupted=False)
-    res = kovacs_result(final, kovacs_programme("cooling", 0.0, temperature_change=0.01, tau_max=0.2, n_outputs=9),
-                        runner, CAL, n_boot=10)
+    final = {
+        "T_s": T_s,
+        "t": s * 2 / (float(theory.zeta0(0.3, 2)) * math.sqrt(T_s)),
+        "T": T,
+        "a2": np.full((R, s.size), 0.06),
+        "s": np.zeros((R, s.size)),
+        "a2_start": np.full(R, 0.06),
+    }
+    runner = types.SimpleNamespace(
+        alpha=0.3,
+        dim=2,
+        N=256,
+        R=R,
+        seed=0,
+        dtype="float32",
+        scheme="lazy",
+        candidates=0,
+        majorant_violations=lambda: 0,
+        majorant_adaptations=lambda: 0,
+        block=1,
+        interrupted=False,
+    )
+    res = kovacs_result(
+        final,
+        kovacs_programme("cooling", 0.0, temperature_change=0.01, tau_max=0.2, n_outputs=9),
+        runner,
+        CAL,
+        n_boot=10,
+    )
     ex = res.extremum
     assert ex["tau"] is None and ex["beta_minus_1"] is None and ex["beta_minus_1_err"] is None
     assert ex["fit_status"] in ("at bound", "outside grid")

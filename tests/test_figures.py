@@ -57,7 +57,13 @@ def test_table2_signs_computed(run):
     assert set(rows) == set(expect)
     for key, (a, sgn, diss, hump, effect) in expect.items():
         r = rows[key]
-        assert (r["alpha_vs_alpha_c"], r["sign_a2_ini_minus_a2_s"], r["dissipation"], r["T_hump"], r["kovacs_effect"]) == (
+        assert (
+            r["alpha_vs_alpha_c"],
+            r["sign_a2_ini_minus_a2_s"],
+            r["dissipation"],
+            r["T_hump"],
+            r["kovacs_effect"],
+        ) == (
             a,
             sgn,
             diss,

@@ -26,7 +26,10 @@ def synthetic(seed, M=200, sigma=0.03, rho=0.9):
 
 
 def _fits(seeds):
-    return [fit.fit_B(TAU, per_realisation=synthetic(s), alpha=0.3, window=(0.0, 0.5), n_bootstrap=60, seed=s) for s in seeds]
+    return [
+        fit.fit_B(TAU, per_realisation=synthetic(s), alpha=0.3, window=(0.0, 0.5), n_bootstrap=60, seed=s)
+        for s in seeds
+    ]
 
 
 def test_recovers_B_within_3_sigma_and_bootstrap_covers_scatter():
@@ -98,8 +101,9 @@ def test_fixed_a2s_recovers_B_and_shrinks_its_error():
         R = synthetic(s, rho=0.0)
         # same shapes as _fits (n_bootstrap=60): the free fit reuses that compilation
         free = fit.fit_B(TAU, per_realisation=R, alpha=0.3, window=(0.0, 0.5), n_bootstrap=60, seed=s)
-        fixed = fit.fit_B(TAU, per_realisation=R, alpha=0.3, window=(0.0, 0.5), n_bootstrap=60, seed=s,
-                          a2_steady=A2S_TRUE)
+        fixed = fit.fit_B(
+            TAU, per_realisation=R, alpha=0.3, window=(0.0, 0.5), n_bootstrap=60, seed=s, a2_steady=A2S_TRUE
+        )
         assert fixed.a2_steady_fixed and not free.a2_steady_fixed
         assert fixed.a2_steady_fit == A2S_TRUE and fixed.a2_steady_fit_err == 0.0
         assert abs(fixed.B - B_TRUE) < 3 * fixed.B_err, (fixed.B, fixed.B_err)
@@ -124,16 +128,16 @@ def test_fixed_a2s_error_is_propagated_with_its_sensitivity():
     assert withe.B_err_jacobian == pytest.approx(math.hypot(base.B_err_jacobian, dB * e), rel=1e-4)
     R = synthetic(0)
     b0 = fit.fit_B(TAU, per_realisation=R, alpha=0.3, window=(0.0, 0.5), n_bootstrap=60, a2_steady=A2S_TRUE)
-    b1 = fit.fit_B(TAU, per_realisation=R, alpha=0.3, window=(0.0, 0.5), n_bootstrap=60, a2_steady=A2S_TRUE,
-                   a2_steady_err=e)
+    b1 = fit.fit_B(
+        TAU, per_realisation=R, alpha=0.3, window=(0.0, 0.5), n_bootstrap=60, a2_steady=A2S_TRUE, a2_steady_err=e
+    )
     assert b1.B_err > b0.B_err
 
 
 @pytest.mark.slow  # its own compilation (a2_ini free with a2_s fixed): ~10 s
 def test_fixed_a2s_with_fitted_a2_ini_is_exact_on_a_noise_free_curve():
     true = np.asarray(fit.model_a2(jnp.array([B_TRUE, A2S_TRUE]), jnp.asarray(TAU), A2_INI))
-    f = fit.fit_B(TAU, true, np.full_like(TAU, 1e-4), alpha=0.3, window=(0.0, 0.5), a2_steady=A2S_TRUE,
-                  fit_a2_ini=True)
+    f = fit.fit_B(TAU, true, np.full_like(TAU, 1e-4), alpha=0.3, window=(0.0, 0.5), a2_steady=A2S_TRUE, fit_a2_ini=True)
     assert f.B == pytest.approx(B_TRUE, rel=1e-5)
     assert f.A2_ini_fit == pytest.approx(A2_INI / A2S_TRUE, rel=1e-5)
     assert f.n_points == int(np.sum(TAU <= 0.5))  # chi2/dof counts two free parameters: B and a2_ini

@@ -16,8 +16,22 @@ def runs(tmp_path_factory):
     d = tmp_path_factory.mktemp("fit_cli")
     mp = pytest.MonkeyPatch()
     mp.setenv("GRANULAR_JAX_CACHE", str(d / "cache"))
-    common = ["--alpha", "0.3", "--particles", "128", "--realisations", "256", "--tau-max", "1.0", "--outputs", "21",
-              "--calibration-realisations", "32", "--calibration-tau", "10"]
+    common = [
+        "--alpha",
+        "0.3",
+        "--particles",
+        "128",
+        "--realisations",
+        "256",
+        "--tau-max",
+        "1.0",
+        "--outputs",
+        "21",
+        "--calibration-realisations",
+        "32",
+        "--calibration-tau",
+        "10",
+    ]
     out = [d / f"run{s}.npz" for s in SEEDS]
     try:
         for s, run in zip(SEEDS, out):
@@ -95,8 +109,15 @@ def test_pooled_statistics_are_those_of_the_concatenated_ensemble(runs):
     np.testing.assert_allclose(st["a2"], np.concatenate([r[f"stage{k}_a2"] for r in loaded]).mean(0), rtol=1e-12)
     # one run through the same function reproduces what the run itself saved (the refactor changed nothing)
     r0, res0 = loaded[0], loaded[0]["header"]["result"]
-    one = kovacs_statistics(np.asarray(res0["tau"]), r0[f"stage{k}_T"], r0[f"stage{k}_a2"], headers[0]["stages"][k]["T_s"],
-                            cal, dim=2, particles=128)
+    one = kovacs_statistics(
+        np.asarray(res0["tau"]),
+        r0[f"stage{k}_T"],
+        r0[f"stage{k}_a2"],
+        headers[0]["stages"][k]["T_s"],
+        cal,
+        dim=2,
+        particles=128,
+    )
     np.testing.assert_allclose(one["beta_minus_1"], res0["beta_minus_1"], rtol=0, atol=1e-15)
     np.testing.assert_allclose(one["beta_minus_1_err"], res0["beta_minus_1_err"], rtol=1e-12)
     # the run used the engine's a2 at the stage start, a saved run has its first output (the same state,
@@ -137,16 +158,34 @@ def test_pooling_refuses_what_is_not_one_experiment(runs, tmp_path):
     nocal = _copy(runs[0], tmp_path / "nocal.npz", lambda h: h.update(calibration=None))
     with pytest.raises(ValueError, match="holds no calibration"):
         fit_B_saved_run(nocal, a2_steady="calibration", n_bootstrap=0)
-    stopped = _copy(runs[0], tmp_path / "stopped.npz", 
-                    lambda h: (h["stages"][-1].update(outputs=0), h["result"].update(interrupted=True)))
+    stopped = _copy(
+        runs[0],
+        tmp_path / "stopped.npz",
+        lambda h: (h["stages"][-1].update(outputs=0), h["result"].update(interrupted=True)),
+    )
     with pytest.raises(ValueError, match="before its final stage"):
         load_runs_pooled([stopped])
 
 
 def test_fit_b_with_a_given_a2s(runs, capsys):
     capsys.readouterr()
-    assert main(["fit-b", "--from", str(runs[0]), "--a2-steady", "0.05", "--a2-steady-err", "0.001",
-                 "--bootstrap", "0", "--json"]) == 0
+    assert (
+        main(
+            [
+                "fit-b",
+                "--from",
+                str(runs[0]),
+                "--a2-steady",
+                "0.05",
+                "--a2-steady-err",
+                "0.001",
+                "--bootstrap",
+                "0",
+                "--json",
+            ]
+        )
+        == 0
+    )
     d = json.loads(capsys.readouterr().out)
     assert d["a2_steady_source"] == "given" and d["a2_steady_fit"] == 0.05 and d["a2_steady_fit_err"] == 0.001
     # an error for a value that is not given: refused in one line
@@ -160,7 +199,8 @@ def test_reproduce_script_pools_runs_of_one_experiment(runs, tmp_path):
     import os
 
     spec = importlib.util.spec_from_file_location(
-        "reproduce_dsmc", os.path.join(os.path.dirname(__file__), "..", "scripts", "reproduce_dsmc.py"))
+        "reproduce_dsmc", os.path.join(os.path.dirname(__file__), "..", "scripts", "reproduce_dsmc.py")
+    )
     rd = importlib.util.module_from_spec(spec)
     spec.loader.exec_module(rd)
     other = _copy(runs[1], tmp_path / "alpha.npz", lambda h: h["settings"].update(alpha=0.31))

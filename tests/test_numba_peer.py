@@ -88,8 +88,9 @@ def test_schemes_agree_and_three_dimensions():
     'weighted' scheme are one process: same T_s; the uniform acceptance is 2/pi
     (d = 2) of the weighted one at the same majorant.  d = 3 steady T too."""
     kw = dict(seed=3, relax_collisions_per_particle=5.0, loop="reference")
-    res = {s: peer.run_peer(0.3, 2, 128, 32, 1.0, 40.0, scheme=s, **kw) for s in
-           ("uniform", "uniform-literal", "weighted")}
+    res = {
+        s: peer.run_peer(0.3, 2, 128, 32, 1.0, 40.0, scheme=s, **kw) for s in ("uniform", "uniform-literal", "weighted")
+    }
     Ts, _ = peer.theory_steady_state(0.3, 2, 1.0)
     for r in res.values():
         assert abs(r["T_mean"] / Ts - 1) < 0.006 + 4 * r["T_err"] / Ts, r
@@ -253,8 +254,20 @@ def test_careful_steady_state_matches_theory_and_the_reference_loop():
     assert c["collisions_per_particle"] == pytest.approx(110.0, rel=0.02)
     assert 0.15 < c["acceptance"] < 0.25
     assert c["majorant_violations"] == 0 and c["majorant_raises"] > 0
-    for k in ("collisions_per_s", "candidates_per_s", "seconds", "cpu_seconds", "collisions_per_cpu_s",
-              "acceptance", "a2", "a2_err", "accepted", "threads", "w_max_mean", "raises"):
+    for k in (
+        "collisions_per_s",
+        "candidates_per_s",
+        "seconds",
+        "cpu_seconds",
+        "collisions_per_cpu_s",
+        "acceptance",
+        "a2",
+        "a2_err",
+        "accepted",
+        "threads",
+        "w_max_mean",
+        "raises",
+    ):
         assert k in c
 
 
@@ -309,12 +322,15 @@ def test_careful_a2_matches_the_jax_engine():
     from granular_jax.dsmc.bench import bench
 
     N, R = 128, 256
-    j = bench(alpha=0.3, dim=2, particles=N, realisations=R, dtype="float64", seed=3, collisions=40.0,
-              relax_collisions=10.0)
+    j = bench(
+        alpha=0.3, dim=2, particles=N, realisations=R, dtype="float64", seed=3, collisions=40.0, relax_collisions=10.0
+    )
     c = peer.run_peer(0.3, 2, N, R, 1.0, 40.0, seed=3, relax_collisions_per_particle=10.0, sample_every=0.5)
     Ts, _ = peer.theory_steady_state(0.3, 2, 1.0)
     assert _close(c["a2"], j["a2"], c["a2_err"], j["a2_err"]), (c, j)
     f = (N - 1) / N / Ts
     assert _close(c["T_mean"] * f, j["T_over_Ts_theory"], c["T_err"] * f, j["T_err"], sys=3e-4), (c, j)
-    print(f"careful peer: a2 {c['a2']:.5f} +- {c['a2_err']:.5f}, T/T_s {c['T_mean'] * f:.5f} +- {c['T_err'] * f:.5f}; "
-          f"engine: a2 {j['a2']:.5f} +- {j['a2_err']:.5f}, T/T_s {j['T_over_Ts_theory']:.5f} +- {j['T_err']:.5f}")
+    print(
+        f"careful peer: a2 {c['a2']:.5f} +- {c['a2_err']:.5f}, T/T_s {c['T_mean'] * f:.5f} +- {c['T_err'] * f:.5f}; "
+        f"engine: a2 {j['a2']:.5f} +- {j['a2_err']:.5f}, T/T_s {j['T_over_Ts_theory']:.5f} +- {j['T_err']:.5f}"
+    )

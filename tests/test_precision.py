@@ -21,16 +21,18 @@ def _py(code):
 
 
 def test_import_leaves_x64_off_and_user_float32_code_unchanged():
-    out = _py("import jax, jax.numpy as jnp, granular_jax, granular_jax.dsmc, granular_jax.dsmc.run, granular_jax.fit;"
-              "import granular_jax.figures, granular_jax.sweep, granular_jax.cli;"
-              "print(jax.config.jax_enable_x64, jnp.ones(3).dtype, jnp.asarray(0.1).dtype)")
+    out = _py(
+        "import jax, jax.numpy as jnp, granular_jax, granular_jax.dsmc, granular_jax.dsmc.run, granular_jax.fit;"
+        "import granular_jax.figures, granular_jax.sweep, granular_jax.cli;"
+        "print(jax.config.jax_enable_x64, jnp.ones(3).dtype, jnp.asarray(0.1).dtype)"
+    )
     assert out == "False float32 float32"
 
 
 def test_theory_and_sonine_give_float64_without_a_global_switch():
     """The first-Sonine a2_s of (1.10) in float64 (against its exact value from numpy), and the Sonine ODE
     (1.17) integrated in float64 (a float32 solve would agree to ~1e-7 only); x64 is still off afterwards."""
-    code = r'''
+    code = r"""
 import json, jax, numpy as np
 from granular_jax import theory, sonine
 a = 0.3; d = 2
@@ -42,7 +44,7 @@ ts = np.linspace(0.0, 2.0, 5)
 sol = sonine.solve_rescaled(m, np.array([1.5, 0.0]), ts)
 print(json.dumps(dict(x64_after=bool(jax.config.jax_enable_x64), dtype=str(np.asarray(x).dtype), x=float(x), ref=ref,
     sol_dtype=str(np.asarray(sol).dtype), model_dtype=str(np.asarray(m.zeta0).dtype), kind=type(x).__name__)))
-'''
+"""
     r = json.loads(_py(code))
     assert r["x64_after"] is False
     assert r["dtype"] == "float64" and r["kind"] == "ndarray"
@@ -51,15 +53,16 @@ print(json.dumps(dict(x64_after=bool(jax.config.jax_enable_x64), dtype=str(np.as
 
 
 def test_float64_dsmc_runs_in_float64_without_a_global_switch():
-    code = r'''
+    code = r"""
 import json, jax, numpy as np
 from granular_jax.dsmc.run import steady
 r = steady(alpha=0.5, dim=2, particles=32, realisations=4, tau=0.5, relax_tau=0.5, dtype="float64")
 from granular_jax.dsmc.runner import Runner
 R = Runner(alpha=0.5, dim=2, particles=16, realisations=2, dtype="float64")
 R.init_velocities()
-print(json.dumps(dict(x64=bool(jax.config.jax_enable_x64), state=str(R.state.vs.dtype), v=str(np.asarray(R.velocities()).dtype))))
-'''
+out = dict(x64=bool(jax.config.jax_enable_x64), state=str(R.state.vs.dtype), v=str(np.asarray(R.velocities()).dtype))
+print(json.dumps(out))
+"""
     r = json.loads(_py(code))
     assert r == {"x64": False, "state": "float64", "v": "float64"}
 

@@ -11,9 +11,14 @@ import pytest
 @pytest.mark.slow  # ~45-65 s from a cold cache: the default suite's 10-minute budget (tests/test_notebooks.py)
 def test_reproduce_dsmc_quick(tmp_path):
     env = dict(os.environ, GRANULAR_JAX_CACHE=str(tmp_path / "cache"))
-    p = subprocess.run([sys.executable, "scripts/reproduce_dsmc.py", "--quick", "--alphas", "0.3", "--outdir", str(tmp_path)],
-                       capture_output=True, text=True, timeout=600, env=env,
-                       cwd=os.path.join(os.path.dirname(__file__), ".."))
+    p = subprocess.run(
+        [sys.executable, "scripts/reproduce_dsmc.py", "--quick", "--alphas", "0.3", "--outdir", str(tmp_path)],
+        capture_output=True,
+        text=True,
+        timeout=600,
+        env=env,
+        cwd=os.path.join(os.path.dirname(__file__), ".."),
+    )
     assert p.returncode == 0, p.stderr[-2000:]
     res = json.load(open(tmp_path / "results.json"))["results"][0]
     assert res["alpha"] == 0.3 and len(res["tau"]) == 16

@@ -44,8 +44,18 @@ ONE = jax.devices()[:1]
 
 
 def _run(devices, scheme="lazy", chunk=20000, realisations=6, group_size=None):
-    r = Runner(alpha=0.3, dim=2, particles=32, realisations=realisations, seed=3, chunk=chunk, progress=False,
-               scheme=scheme, devices=devices, group_size=group_size)
+    r = Runner(
+        alpha=0.3,
+        dim=2,
+        particles=32,
+        realisations=realisations,
+        seed=3,
+        chunk=chunk,
+        progress=False,
+        scheme=scheme,
+        devices=devices,
+        group_size=group_size,
+    )
     recs = execute(_programme(), r, CAL["c"])
     return r, recs
 
@@ -65,8 +75,10 @@ def test_two_devices_bit_identical_per_realisation(scheme):
 
 def test_run_programme_means_equal_and_bad_split_refused():
     kw = dict(alpha=0.3, dim=2, particles=16, realisations=4, key_seed=5, calibration=CAL, progress=False, n_boot=5)
-    p = Programme(SteadyState(T_s=1.0, relax_tau=0.2),
-                  (Stage(Drive(0.5), Duration(tau=0.3), outputs=(0.1, 0.2, 0.3), name="final"),))
+    p = Programme(
+        SteadyState(T_s=1.0, relax_tau=0.2),
+        (Stage(Drive(0.5), Duration(tau=0.3), outputs=(0.1, 0.2, 0.3), name="final"),),
+    )
     a = run_programme(p, **kw)
     b = run_programme(p, devices=jax.devices()[:2], **kw)
     np.testing.assert_allclose(b.beta_minus_1, a.beta_minus_1, rtol=0, atol=1e-12)

@@ -11,7 +11,14 @@ from scipy.integrate import solve_ivp
 from granular_jax import theory as th
 from granular_jax.kovacs import kovacs, optimal_waiting_time, run_programme, window_A2_curve
 from granular_jax.programme import kovacs_programme
-from granular_jax.sonine import SonineModel, physical_rhs, rescaled_extremum, rescaled_rhs, solve_physical, solve_rescaled
+from granular_jax.sonine import (
+    SonineModel,
+    physical_rhs,
+    rescaled_extremum,
+    rescaled_rhs,
+    solve_physical,
+    solve_rescaled,
+)
 
 
 def reference_kovacs(alpha, R, tau_w=None, F=None, taus=None, d=2, method="DOP853", atol=1e-14):
@@ -38,7 +45,7 @@ def reference_kovacs(alpha, R, tau_w=None, F=None, taus=None, d=2, method="DOP85
         ev = lambda t, y: y[0] - F
         ev.terminal = True
         sol = solve_ivp(window, (0, 1e12), [1.0, a2s], method=method, rtol=1e-10, atol=1e-14, events=ev)
-        T_w, a2_w = F, sol.y_events[0][0][1]
+        a2_w = sol.y_events[0][0][1]
 
     def final(tau, y):  # (1.17) in (beta, A2) as printed, written in x = beta - 1, w = A2 - 1
         x, w = y
@@ -81,7 +88,9 @@ def test_near_elastic_curve_against_explicit_solver(alpha):
     from granular_jax.sonine import Tolerances
 
     taus = np.linspace(0, 2, 21)
-    res = run_programme(kovacs_programme("cooling", 0.0, temperature_change=0.01, outputs=tuple(taus), tau_max=2.0), alpha=alpha)
+    res = run_programme(
+        kovacs_programme("cooling", 0.0, temperature_change=0.01, outputs=tuple(taus), tau_max=2.0), alpha=alpha
+    )
     m = SonineModel.from_alpha(alpha)
     y0 = np.array([0.0, res.meta["a2_ini"] - float(m.a2_s)])
     ref = solve_rescaled(m, y0, taus, tol=Tolerances(rtol=1e-12, atol=1e-30, max_steps=400000))
@@ -196,11 +205,23 @@ def test_table_II_sign_pattern(engine):
 
 @pytest.mark.parametrize(
     "dtype,alpha",
-    [(jnp.float32, 0.0), (jnp.float64, 0.0), (jnp.float32, th.ALPHA_C), (jnp.float64, th.ALPHA_C), (jnp.float32, 0.95),
-     (jnp.float64, 0.99), (jnp.float64, 1 - 1e-6)],
+    [
+        (jnp.float32, 0.0),
+        (jnp.float64, 0.0),
+        (jnp.float32, th.ALPHA_C),
+        (jnp.float64, th.ALPHA_C),
+        (jnp.float32, 0.95),
+        (jnp.float64, 0.99),
+        (jnp.float64, 1 - 1e-6),
+    ],
 )
 def test_extremes_are_finite(dtype, alpha):
-    for protocol, R, F in (("cooling", 0.0, 1e-3), ("cooling", 1e-8, 1e-3), ("heating", math.inf, 10.0), ("heating", 1e12, 10.0)):
+    for protocol, R, F in (
+        ("cooling", 0.0, 1e-3),
+        ("cooling", 1e-8, 1e-3),
+        ("heating", math.inf, 10.0),
+        ("heating", 1e12, 10.0),
+    ):
         r = kovacs(alpha=alpha, protocol=protocol, temperature_ratio=R, temperature_change=F, tau_max=50.0, dtype=dtype)
         assert np.all(np.isfinite(r.beta_minus_1)) and np.all(np.isfinite(r.a2))
         if r.meta["a2_steady"] == 0.0:
@@ -213,7 +234,9 @@ def test_extremes_are_finite(dtype, alpha):
         else:
             assert np.isfinite(r.A2_ini)
             # long times: back to the steady state
-            assert abs(r.beta_minus_1[-1]) < 1e-6 * max(1e-3, np.max(np.abs(r.beta_minus_1))) + (1e-7 if dtype == jnp.float32 else 1e-15)
+            assert abs(r.beta_minus_1[-1]) < 1e-6 * max(1e-3, np.max(np.abs(r.beta_minus_1))) + (
+                1e-7 if dtype == jnp.float32 else 1e-15
+            )
 
 
 def test_programme_validation():
@@ -232,7 +255,9 @@ def test_programme_validation():
     with pytest.raises(ProgrammeError, match="1 and R"):
         kovacs_programme("heating", 4.0, temperature_change=5.0)
     with pytest.raises(ProgrammeError, match="past the final stage's end"):
-        run_programme(kovacs_programme("cooling", 0.0, temperature_change=0.1, tau_max=1.0, outputs=(0.0, 0.5, 2.0)), alpha=0.3)
+        run_programme(
+            kovacs_programme("cooling", 0.0, temperature_change=0.1, tau_max=1.0, outputs=(0.0, 0.5, 2.0)), alpha=0.3
+        )
 
 
 def test_alpha_one_with_drive_is_refused():

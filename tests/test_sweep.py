@@ -16,8 +16,25 @@ ALPHAS = (0.0, 0.1, 0.2, 0.3, 0.5, 0.8)
 
 
 def _cmd(out, alphas=ALPHAS, engine="sonine"):
-    return [sys.executable, "-m", "granular_jax", "sweep", "--engine", engine, "--alpha", *map(str, alphas),
-            "--temperature-change", "0.01", "0.1", "--tau-max", "2", "--outputs", "21", "--out", str(out)]
+    return [
+        sys.executable,
+        "-m",
+        "granular_jax",
+        "sweep",
+        "--engine",
+        engine,
+        "--alpha",
+        *map(str, alphas),
+        "--temperature-change",
+        "0.01",
+        "0.1",
+        "--tau-max",
+        "2",
+        "--outputs",
+        "21",
+        "--out",
+        str(out),
+    ]
 
 
 def _same(a, b):
@@ -34,7 +51,9 @@ def test_killed_sweep_resumes_to_the_uninterrupted_result(tmp_path):
     p = subprocess.Popen(_cmd(cut), stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
     pts = cut / "points"
     t0 = time.time()
-    done = lambda: [f for f in os.listdir(pts) if f.endswith(".json") and not f.startswith(".tmp")] if pts.exists() else []  # noqa: E731
+    done = lambda: (
+        [f for f in os.listdir(pts) if f.endswith(".json") and not f.startswith(".tmp")] if pts.exists() else []
+    )  # noqa: E731
     while time.time() - t0 < 120 and len(done()) < 2:
         time.sleep(0.01)
     p.send_signal(signal.SIGKILL)
@@ -67,8 +86,17 @@ def test_three_alphas_with_the_deterministic_engines(tmp_path):
 
 
 def test_three_alphas_with_dsmc_at_tiny_size(tmp_path):
-    spec = SweepSpec(engine="dsmc", alphas=(0.0, 0.3, 0.8), temperature_changes=(0.1,), particles=(16,), realisations=(8,),
-                     tau_max=1.0, outputs=6, calibration_realisations=8, calibration_tau=2.0)
+    spec = SweepSpec(
+        engine="dsmc",
+        alphas=(0.0, 0.3, 0.8),
+        temperature_changes=(0.1,),
+        particles=(16,),
+        realisations=(8,),
+        tau_max=1.0,
+        outputs=6,
+        calibration_realisations=8,
+        calibration_tau=2.0,
+    )
     ds = run_sweep(spec, str(tmp_path / "dsmc"), progress=False)
     assert list(ds["status"].values) == ["ok"] * 3, list(ds["error"].values)
     assert np.all(np.isfinite(ds["beta_minus_1_err"].values[:, 1:]))  # DSMC carries error bars

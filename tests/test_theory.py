@@ -60,7 +60,9 @@ def test_steady_temperature_inverts_and_satisfies_1p9():
             Ts = th.steady_temperature(xi, a, d)
             assert math.isclose(float(Ts), 2.5, rel_tol=1e-12)
             # (1.9): xi^2 = zeta0 T_s^(3/2) (1 + 3 a2_s/16)
-            assert math.isclose(float(xi**2), float(th.zeta0(a, d) * Ts**1.5 * (1 + 3 * th.a2_steady(a, d) / 16)), rel_tol=1e-12)
+            assert math.isclose(
+                float(xi**2), float(th.zeta0(a, d) * Ts**1.5 * (1 + 3 * th.a2_steady(a, d) / 16)), rel_tol=1e-12
+            )
             # T_s scales as xi^(4/3) (hard particles).
             assert math.isclose(float(th.steady_temperature(2 * xi, a, d) / Ts), 2 ** (4 / 3), rel_tol=1e-12)
 

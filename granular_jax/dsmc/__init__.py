@@ -6,13 +6,18 @@ docs/dsmc.md for the schemes, the sampling phase and the estimators.
 """
 
 from .calibration import calibrate as calibrate
-from .collisions import beta1 as beta1, collide as collide, energy_loss as energy_loss
-from .io import load_run as load_run, save_run as save_run
-from .observables import (
-    a2_bias as a2_bias,
-    bias_corrected_a2 as bias_corrected_a2,
-    speed_distribution as speed_distribution,
-)
-from .run import cool as cool, execute as execute, run_programme as run_programme, steady as steady
+from .collisions import beta1 as beta1
+from .collisions import collide as collide
+from .collisions import energy_loss as energy_loss
+from .io import load_run as load_run
+from .io import save_run as save_run
+from .observables import a2_bias as a2_bias
+from .observables import bias_corrected_a2 as bias_corrected_a2
+from .observables import speed_distribution as speed_distribution
+from .run import cool as cool
+from .run import execute as execute
+from .run import run_programme as run_programme
+from .run import steady as steady
 from .runner import Runner as Runner
-from .state import Config as Config, Ensemble as Ensemble
+from .state import Config as Config
+from .state import Ensemble as Ensemble

@@ -33,11 +33,11 @@ import jax
 import numpy as np
 
 from .. import theory
+from ..precision import float64
 from ..result import to_json_value
 from .collisions import beta1
 from .runner import Runner
 from .validate import check_settings
-from ..precision import float64
 
 __all__ = ["bench", "register"]
 
@@ -62,9 +62,23 @@ def _peak_memory(devices):
 
 
 @float64
-def bench(*, alpha=0.3, dim=2, particles=1024, realisations=1000, dtype="float32", seed=0, scheme="lazy",
-          collisions=4.0, relax_collisions=4.0, dtau=0.25, chunk=20000, devices=None, group_size=None,
-          candidates_per_step=None) -> dict:
+def bench(
+    *,
+    alpha=0.3,
+    dim=2,
+    particles=1024,
+    realisations=1000,
+    dtype="float32",
+    seed=0,
+    scheme="lazy",
+    collisions=4.0,
+    relax_collisions=4.0,
+    dtau=0.25,
+    chunk=20000,
+    devices=None,
+    group_size=None,
+    candidates_per_step=None,
+) -> dict:
     """Candidates and accepted collisions per wall-clock second of the engine in the heated steady state.
 
     `collisions`, `relax_collisions`: timed and warm-up lengths in collisions per particle (at the
@@ -73,8 +87,9 @@ def bench(*, alpha=0.3, dim=2, particles=1024, realisations=1000, dtype="float32
     sized to the cache, K from N).
     Returns a dict (see the module docstring).
     """
-    alpha = check_settings(alpha=alpha, dim=dim, particles=particles, realisations=realisations, dtype=dtype,
-                           scheme=scheme)
+    alpha = check_settings(
+        alpha=alpha, dim=dim, particles=particles, realisations=realisations, dtype=dtype, scheme=scheme
+    )
     if alpha >= 1:
         raise ValueError("alpha must be < 1 for a heated steady state (an elastic driven gas heats forever)")
     for name, x in (("collisions", collisions), ("dtau", dtau)):
@@ -89,9 +104,20 @@ def bench(*, alpha=0.3, dim=2, particles=1024, realisations=1000, dtype="float32
     dt_out = dtau * t_of_tau
 
     t_build = time.perf_counter()
-    r = Runner(alpha=alpha, dim=dim, particles=particles, realisations=realisations, seed=seed, dtype=dtype,
-               scheme=scheme, chunk=chunk, progress=False, devices=devices, group_size=group_size,
-               candidates_per_step=candidates_per_step)
+    r = Runner(
+        alpha=alpha,
+        dim=dim,
+        particles=particles,
+        realisations=realisations,
+        seed=seed,
+        dtype=dtype,
+        scheme=scheme,
+        chunk=chunk,
+        progress=False,
+        devices=devices,
+        group_size=group_size,
+        candidates_per_step=candidates_per_step,
+    )
     r.init_velocities("maxwellian", T=Ts)
     r.set_drive(1.0)
     r.start_stage()
@@ -158,9 +184,17 @@ def bench(*, alpha=0.3, dim=2, particles=1024, realisations=1000, dtype="float32
         "T_over_Ts_theory": float(Tr.mean() / Ts),
         "T_err": None if R < 2 else err(Tr) / Ts,
         "majorant_violations": r.majorant_violations(),
-        "alpha": alpha, "dim": dim, "particles": particles, "realisations": R, "dtype": dtype, "seed": seed,
-        "scheme": scheme, "timed_collisions_per_particle": collisions, "relax_collisions_per_particle":
-            relax_collisions, "dtau": dtau, "outputs": n_out,
+        "alpha": alpha,
+        "dim": dim,
+        "particles": particles,
+        "realisations": R,
+        "dtype": dtype,
+        "seed": seed,
+        "scheme": scheme,
+        "timed_collisions_per_particle": collisions,
+        "relax_collisions_per_particle": relax_collisions,
+        "dtau": dtau,
+        "outputs": n_out,
         "devices": [str(d) for d in r.devices],
         "group_size": r.group_size,
         "groups_per_device": r.groups,
@@ -190,10 +224,20 @@ def _run(args):
     if ndev is not None and (ndev < 1 or ndev > len(jax.devices())):
         raise ValueError(f"--devices must be between 1 and {len(jax.devices())}, got {ndev}")
     devices = None if ndev is None else jax.devices()[:ndev]
-    d = bench(alpha=args.alpha, dim=args.dim, particles=args.particles, realisations=args.realisations,
-              dtype=args.dtype, seed=args.seed, scheme=args.scheme, collisions=args.collisions,
-              relax_collisions=args.relax_collisions, devices=devices, group_size=args.group_size,
-              candidates_per_step=args.candidates_per_step)
+    d = bench(
+        alpha=args.alpha,
+        dim=args.dim,
+        particles=args.particles,
+        realisations=args.realisations,
+        dtype=args.dtype,
+        seed=args.seed,
+        scheme=args.scheme,
+        collisions=args.collisions,
+        relax_collisions=args.relax_collisions,
+        devices=devices,
+        group_size=args.group_size,
+        candidates_per_step=args.candidates_per_step,
+    )
     return to_json_value(d)
 
 
@@ -208,15 +252,28 @@ def register(subparsers):
     p.add_argument("--seed", type=int, default=0, help="random seed (default 0)")
     p.add_argument("--scheme", choices=("lazy", "kicks"), default="lazy", help="noise scheme (default lazy)")
     p.add_argument("--collisions", type=float, default=4.0, help="timed collisions per particle (default 4)")
-    p.add_argument("--relax-collisions", type=float, default=4.0,
-                   help="warm-up collisions per particle before timing (default 4)")
-    p.add_argument("--devices", type=int, default=None,
-                   help="shard the realisations over the first D devices (default: all of them; on a CPU one "
-                        "per core)")
-    p.add_argument("--group-size", type=int, default=None,
-                   help="realisations stepped together on one device (default: sized to the L2 cache on a CPU)")
-    p.add_argument("--candidates-per-step", type=int, default=None, metavar="K",
-                   help="candidates per realisation per loop iteration (default from N)")
+    p.add_argument(
+        "--relax-collisions", type=float, default=4.0, help="warm-up collisions per particle before timing (default 4)"
+    )
+    p.add_argument(
+        "--devices",
+        type=int,
+        default=None,
+        help="shard the realisations over the first D devices (default: all of them; on a CPU one per core)",
+    )
+    p.add_argument(
+        "--group-size",
+        type=int,
+        default=None,
+        help="realisations stepped together on one device (default: sized to the L2 cache on a CPU)",
+    )
+    p.add_argument(
+        "--candidates-per-step",
+        type=int,
+        default=None,
+        metavar="K",
+        help="candidates per realisation per loop iteration (default from N)",
+    )
     p.add_argument("--json", action="store_true", help="print JSON")
     p.set_defaults(func=_run, text=_text)
     return subparsers

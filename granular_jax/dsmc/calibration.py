@@ -23,8 +23,8 @@ from pathlib import Path
 import numpy as np
 
 from .. import theory
-from .runner import Runner
 from ..precision import float64
+from .runner import Runner
 
 __all__ = ["calibrate", "CALIBRATION_SEED", "DEFAULTS", "realisations_for_run"]
 
@@ -65,11 +65,35 @@ def _key(**kw):
     return json.dumps(kw, sort_keys=True)
 
 
-def steady_series(*, alpha, dim, particles, realisations, seed, dtype, scheme, tau, relax_tau, dtau, chunk=20000,
-                  progress=None, kick_every=None):
+def steady_series(
+    *,
+    alpha,
+    dim,
+    particles,
+    realisations,
+    seed,
+    dtype,
+    scheme,
+    tau,
+    relax_tau,
+    dtau,
+    chunk=20000,
+    progress=None,
+    kick_every=None,
+):
     """Per-realisation time series of T (in units of T_s(xi=1) of (1.11)) and a2 in the steady state at xi = 1."""
-    r = Runner(alpha=alpha, dim=dim, particles=particles, realisations=realisations, seed=seed, dtype=dtype,
-               scheme=scheme, chunk=chunk, progress=progress, kick_every=kick_every)
+    r = Runner(
+        alpha=alpha,
+        dim=dim,
+        particles=particles,
+        realisations=realisations,
+        seed=seed,
+        dtype=dtype,
+        scheme=scheme,
+        chunk=chunk,
+        progress=progress,
+        kick_every=kick_every,
+    )
     Ts_th = float(theory.steady_temperature(1.0, float(alpha), dim))
     t_of_tau = 2.0 / (float(theory.zeta0(float(alpha), dim)) * np.sqrt(Ts_th))
     r.init_velocities("maxwellian", T=Ts_th)
@@ -119,15 +143,32 @@ def _larger_cached(settings, entries):
             s = json.loads(k)
         except ValueError:
             continue
-        if ({a: b for a, b in s.items() if a != "realisations"} == want and s.get("realisations", 0) >= settings[
-                "realisations"] and (best is None or s["realisations"] > best["settings"]["realisations"])):
+        if (
+            {a: b for a, b in s.items() if a != "realisations"} == want
+            and s.get("realisations", 0) >= settings["realisations"]
+            and (best is None or s["realisations"] > best["settings"]["realisations"])
+        ):
             best = v
     return best
 
 
 @float64
-def calibrate(*, alpha, dim, particles, scheme="lazy", dtype="float32", realisations=None, tau=None,
-              relax_tau=None, dtau=None, cache=True, progress=None, kick_every=None, at_least=False):
+def calibrate(
+    *,
+    alpha,
+    dim,
+    particles,
+    scheme="lazy",
+    dtype="float32",
+    realisations=None,
+    tau=None,
+    relax_tau=None,
+    dtau=None,
+    cache=True,
+    progress=None,
+    kick_every=None,
+    at_least=False,
+):
     """Measure c (T_s = c xi^(4/3)) and a2_s for these settings; cached per settings.
 
     `at_least`: a cached calibration of the same settings with more realisations serves too (the run
@@ -141,8 +182,16 @@ def calibrate(*, alpha, dim, particles, scheme="lazy", dtype="float32", realisat
     for k, v in (("realisations", realisations), ("tau", tau), ("relax_tau", relax_tau), ("dtau", dtau)):
         if v is not None:
             p[k] = v
-    settings = dict(alpha=alpha, dim=int(dim), particles=int(particles), scheme=scheme, dtype=dtype,
-                    seed=CALIBRATION_SEED, version=4, **p)  # 4: padded groups, majorant follows T in crossing stages (3: integer clock)
+    settings = dict(
+        alpha=alpha,
+        dim=int(dim),
+        particles=int(particles),
+        scheme=scheme,
+        dtype=dtype,
+        seed=CALIBRATION_SEED,
+        version=4,
+        **p,
+    )  # 4: padded groups, majorant follows T in crossing stages (3: integer clock)
     if scheme == "kicks" and kick_every is not None:  # a non-default N_c moves c by ~(N_c+1)(1-alpha^2)/(dN)
         settings["kick_every"] = int(kick_every)
     key = _key(**settings)
@@ -161,10 +210,20 @@ def calibrate(*, alpha, dim, particles, scheme="lazy", dtype="float32", realisat
                 return dict(hit)
         except (OSError, ValueError):
             pass
-    T, a2, Ts_th, run = steady_series(alpha=alpha, dim=dim, particles=particles, realisations=p["realisations"],
-                                    seed=CALIBRATION_SEED, dtype=dtype, scheme=scheme, tau=p["tau"],
-                                    relax_tau=p["relax_tau"], dtau=p["dtau"], progress=progress,
-                                    kick_every=kick_every if scheme == "kicks" else None)
+    T, a2, Ts_th, run = steady_series(
+        alpha=alpha,
+        dim=dim,
+        particles=particles,
+        realisations=p["realisations"],
+        seed=CALIBRATION_SEED,
+        dtype=dtype,
+        scheme=scheme,
+        tau=p["tau"],
+        relax_tau=p["relax_tau"],
+        dtau=p["dtau"],
+        progress=progress,
+        kick_every=kick_every if scheme == "kicks" else None,
+    )
     if run.interrupted:  # a shorter calibration than its settings say must never be cached or used
         raise KeyboardInterrupt
     Tr = T.mean(axis=1) * Ts_th  # physical T_s(xi = 1) per realisation = c

@@ -27,13 +27,15 @@ import jax
 import jax.numpy as jnp
 
 from . import rng, thermostat
-from .collisions import beta1, collide, energy_loss, impact_direction
+from .collisions import beta1, collide, impact_direction
 from .state import Config, Ensemble
 
 __all__ = ["advance", "synchronise", "sharded", "trace_counts"]
 
-_WRAP_MESSAGE = ("a realisation's uint32 candidate counter wrapped past 2^32 (its random stream would repeat): "
-                 "run fewer candidates per realisation, e.g. shorter stages or more particles (dsmc/rng.py)")
+_WRAP_MESSAGE = (
+    "a realisation's uint32 candidate counter wrapped past 2^32 (its random stream would repeat): "
+    "run fewer candidates per realisation, e.g. shorter stages or more particles (dsmc/rng.py)"
+)
 
 _RAISE = 1.1
 _ADAPT_BAND = 0.9  # crossing stages: g_max rescaled with sqrt(T) once sqrt(T) has moved by 10%
@@ -133,8 +135,11 @@ def _step(cfg: Config, state: Ensemble, alpha, xi2, target, T_cross, n_stop):
         if cfg.noise:
             sig_k = state.sig_sum[:, None] + jnp.cumsum(jnp.sum(new_s - s_old, axis=-1), axis=1)
             if cfg.scheme == "kicks":  # a kick at k raises the level owed to every particle from then on
-                lev_after = jnp.where(kick, state.sig_base[:, None] + xi2[:, None] * (t_k - state.t_base[:, None]),
-                                      state.sig_base[:, None])
+                lev_after = jnp.where(
+                    kick,
+                    state.sig_base[:, None] + xi2[:, None] * (t_k - state.t_base[:, None]),
+                    state.sig_base[:, None],
+                )
             else:
                 lev_after = level
             pending = N * lev_after - sig_k
@@ -207,8 +212,9 @@ def _step(cfg: Config, state: Ensemble, alpha, xi2, target, T_cross, n_stop):
         changes["since_kick"] = jnp.where(kick_last, 0, state.since_kick + jnp.sum(acc, axis=1, dtype=jnp.int32))
     if cfg.crossing:
         changes["kin"] = jnp.where(any_, at_last(kin_k), state.kin)
-        changes["mom"] = jnp.where(any_[:, None], jnp.take_along_axis(mom_k, last[:, None, None], axis=1)[:, 0],
-                                   state.mom)
+        changes["mom"] = jnp.where(
+            any_[:, None], jnp.take_along_axis(mom_k, last[:, None, None], axis=1)[:, 0], state.mom
+        )
         if cfg.noise:
             changes["sig_sum"] = jnp.where(any_, at_last(sig_k), state.sig_sum)
         cr = any_ & at_last(crossed)
@@ -389,8 +395,13 @@ def sharded(mesh, axis: str = "r"):
         return f(state, alpha, xi2, target, T_cross, n_stop, max_iter)
 
     def syn(state, xi2, t_sync, extra_var, *, cfg):
-        f = jax.shard_map(lambda st, x, ts, ev: _synchronise(st, x, ts, ev, cfg), mesh=mesh,
-                          in_specs=(r, r, r, r), out_specs=(r, r, r, r), check_vma=False)
+        f = jax.shard_map(
+            lambda st, x, ts, ev: _synchronise(st, x, ts, ev, cfg),
+            mesh=mesh,
+            in_specs=(r, r, r, r),
+            out_specs=(r, r, r, r),
+            check_vma=False,
+        )
         return f(state, xi2, t_sync, extra_var)
 
     return (jax.jit(adv, static_argnames=("cfg", "groups")), jax.jit(syn, static_argnames=("cfg",)))

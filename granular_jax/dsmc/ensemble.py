@@ -20,8 +20,13 @@ from .extremum import bootstrap_extremum, fit_extremum_status
 
 __all__ = ["kovacs_statistics", "pooled_statistics"]
 
-_NO_EXTREMUM = {"tau": None, "beta_minus_1": None, "beta_minus_1_err": None, "tau_err": None,
-                "beta_minus_1_err_stat": None}
+_NO_EXTREMUM = {
+    "tau": None,
+    "beta_minus_1": None,
+    "beta_minus_1_err": None,
+    "tau_err": None,
+    "beta_minus_1_err_stat": None,
+}
 
 
 def kovacs_statistics(tau, T, a2, T_s, cal, *, dim, particles, a2_w=None, n_boot=100):
@@ -40,7 +45,7 @@ def kovacs_statistics(tau, T, a2, T_s, cal, *, dim, particles, a2_w=None, n_boot
         b = b_err = a2m = a2e = Tm = Te = np.zeros(0)
     if a2_w is None and K:
         a2_w = np.asarray(a2)[:, 0]
-    a2_ini, a2_ini_e = (obs.mean_err(a2_w) if a2_w is not None else (None, None))
+    a2_ini, a2_ini_e = obs.mean_err(a2_w) if a2_w is not None else (None, None)
     A2_ini = A2_ini_err = A2_ini_raw = None
     if cal is not None and a2_ini is not None and cal["a2_steady"] != 0:
         # Ratio of bias-corrected a2 (the O(1/N) estimator bias, -(2 + (d+12) a2)/(dN), does not cancel
@@ -51,22 +56,40 @@ def kovacs_statistics(tau, T, a2, T_s, cal, *, dim, particles, a2_w=None, n_boot
         num, den = float(obs.bias_corrected_a2(a2_ini, d, N)), float(obs.bias_corrected_a2(a2s, d, N))
         if den != 0:
             A2_ini = num / den
-            A2_ini_err = float(abs(A2_ini) * math.hypot(g * a2_ini_e / num if num and np.isfinite(a2_ini_e) else 0,
-                                                        g * a2s_e / den))
+            A2_ini_err = float(
+                abs(A2_ini) * math.hypot(g * a2_ini_e / num if num and np.isfinite(a2_ini_e) else 0, g * a2s_e / den)
+            )
     if K >= 4 and T_s > 0:
         status = fit_extremum_status(tau, np.sqrt(T_s / np.mean(T, axis=0)) - 1, b_err)[2]
         if status == "ok":
             s_star, y_star, s_err, y_err = bootstrap_extremum(tau, T, T_s, n_boot=n_boot, err=b_err)
             y_tot = math.hypot(y_err, c_rel) if math.isfinite(y_err) else y_err
-            extremum = {"tau": s_star, "beta_minus_1": y_star, "beta_minus_1_err": y_tot, "tau_err": s_err,
-                        "beta_minus_1_err_stat": y_err, "fit_status": "ok"}
+            extremum = {
+                "tau": s_star,
+                "beta_minus_1": y_star,
+                "beta_minus_1_err": y_tot,
+                "tau_err": s_err,
+                "beta_minus_1_err_stat": y_err,
+                "fit_status": "ok",
+            }
         else:  # the fit hit its k2 -> 3 bound or put tau* outside the output grid: no extremum reported
             extremum = dict(_NO_EXTREMUM, fit_status=status)
     else:
         extremum = dict(_NO_EXTREMUM, fit_status="too few outputs" if T_s > 0 else "no drive")
-    return {"beta_minus_1": b, "beta_minus_1_err": b_err, "a2": a2m, "a2_err": a2e, "T": Tm, "T_err": Te,
-            "a2_ini": a2_ini, "a2_ini_err": a2_ini_e, "A2_ini": A2_ini, "A2_ini_err": A2_ini_err,
-            "A2_ini_raw": A2_ini_raw, "extremum": extremum}
+    return {
+        "beta_minus_1": b,
+        "beta_minus_1_err": b_err,
+        "a2": a2m,
+        "a2_err": a2e,
+        "T": Tm,
+        "T_err": Te,
+        "a2_ini": a2_ini,
+        "a2_ini_err": a2_ini_e,
+        "A2_ini": A2_ini,
+        "A2_ini_err": A2_ini_err,
+        "A2_ini_raw": A2_ini_raw,
+        "extremum": extremum,
+    }
 
 
 def pooled_statistics(paths, *, n_boot=100):
@@ -84,6 +107,14 @@ def pooled_statistics(paths, *, n_boot=100):
     if np.ndim(t) != 1:
         raise ValueError("pooling runs on a grid in collisions per particle is not supported: use time grids")
     tau = theory.tau_of_t(t, T_s, st["alpha"], st["dim"])
-    stats = kovacs_statistics(tau, arrays[f"stage{k}_T"], arrays[f"stage{k}_a2"], T_s, h.get("calibration"),
-                              dim=st["dim"], particles=st["particles"], n_boot=n_boot)
+    stats = kovacs_statistics(
+        tau,
+        arrays[f"stage{k}_T"],
+        arrays[f"stage{k}_a2"],
+        T_s,
+        h.get("calibration"),
+        dim=st["dim"],
+        particles=st["particles"],
+        n_boot=n_boot,
+    )
     return tau, stats, headers

@@ -36,8 +36,11 @@ def save_run(path, *, programme, runner, records, calibration, result=None):
         if np.size(rec["t"]):
             for name in ("t", "T", "a2", "s"):
                 arrays[f"stage{k}_{name}"] = np.asarray(rec[name])
-            desc[f"stage{k}_t"] = ("per-realisation physical time from the stage start (R, K), grid in s"
-                                   if np.ndim(rec["t"]) == 2 else "physical time from the stage start, per output")
+            desc[f"stage{k}_t"] = (
+                "per-realisation physical time from the stage start (R, K), grid in s"
+                if np.ndim(rec["t"]) == 2
+                else "physical time from the stage start, per output"
+            )
             desc[f"stage{k}_T"] = "per-realisation temperature (R, K)"
             desc[f"stage{k}_a2"] = "per-realisation a2 estimator (R, K)"
             desc[f"stage{k}_s"] = "collisions per particle since the stage start (R, K)"
@@ -48,13 +51,22 @@ def save_run(path, *, programme, runner, records, calibration, result=None):
         "format": FORMAT,
         "version": 1,
         "programme": programme.to_dict(),
-        "settings": {"alpha": runner.alpha, "dim": runner.dim, "particles": runner.N, "realisations": runner.R,
-                     "seed": runner.seed, "dtype": runner.dtype, "scheme": runner.scheme,
-                     "first_realisation": runner.first, "candidates_per_step": runner.block,
-                     # the majorant rule changes a crossing window at O(p/N): runs of two rules are not pooled
-                     "majorant": "follows T in crossing stages" if runner.base_cfg.adapt_majorant else "fixed"},
-        "calibration": None if calibration is None else {k: calibration[k] for k in
-                                                          ("c", "c_err", "a2_steady", "a2_steady_err")},
+        "settings": {
+            "alpha": runner.alpha,
+            "dim": runner.dim,
+            "particles": runner.N,
+            "realisations": runner.R,
+            "seed": runner.seed,
+            "dtype": runner.dtype,
+            "scheme": runner.scheme,
+            "first_realisation": runner.first,
+            "candidates_per_step": runner.block,
+            # the majorant rule changes a crossing window at O(p/N): runs of two rules are not pooled
+            "majorant": "follows T in crossing stages" if runner.base_cfg.adapt_majorant else "fixed",
+        },
+        "calibration": None
+        if calibration is None
+        else {k: calibration[k] for k in ("c", "c_err", "a2_steady", "a2_steady_err")},
         "stages": stages,
         "result": None if result is None else result.to_dict(),
         "arrays": desc,
@@ -93,9 +105,12 @@ _PER_RUN = ("seed", "realisations", "first_realisation", "candidates_per_step")
 
 def _experiment_parts(header):
     # what must be equal for saved runs to be one experiment, by name (for the error message)
-    return {"settings": {k: v for k, v in header["settings"].items() if k not in _PER_RUN},
-            "programme": header["programme"], "calibration": header.get("calibration"),
-            "stages (T_s or outputs)": header["stages"]}
+    return {
+        "settings": {k: v for k, v in header["settings"].items() if k not in _PER_RUN},
+        "programme": header["programme"],
+        "calibration": header.get("calibration"),
+        "stages (T_s or outputs)": header["stages"],
+    }
 
 
 def experiment_key(header):
@@ -138,21 +153,27 @@ def load_runs_pooled(paths):
     if len(paths) > 1:
         for p, h in zip(paths, headers):
             if (h.get("result") or {}).get("reads_ensemble"):
-                raise ValueError(f"saved run {p} reads its ensemble (T_s from its own mean T, the tau_w "
-                                 "procedure): runs of it are not one experiment and cannot be pooled")
+                raise ValueError(
+                    f"saved run {p} reads its ensemble (T_s from its own mean T, the tau_w "
+                    "procedure): runs of it are not one experiment and cannot be pooled"
+                )
         for p, h in zip(paths[1:], headers[1:]):
             diff = _differs(h, headers[0])
             if diff:
-                raise ValueError(f"saved run {p} is not the same experiment as {paths[0]} ({', '.join(diff)} differ): "
-                                 "only runs differing in seed and realisations can be pooled")
+                raise ValueError(
+                    f"saved run {p} is not the same experiment as {paths[0]} ({', '.join(diff)} differ): "
+                    "only runs differing in seed and realisations can be pooled"
+                )
         seen = {}
         for p, h in zip(paths, headers):
             st = h["settings"]
             lo = int(st.get("first_realisation", 0))
             for q, (qlo, qhi) in seen.get(st["seed"], []):
                 if lo < qhi and qlo < lo + st["realisations"]:
-                    raise ValueError(f"saved runs {q} and {p} hold the same realisations (seed {st['seed']}, "
-                                     "overlapping realisation indices): copies, not new data")
+                    raise ValueError(
+                        f"saved runs {q} and {p} hold the same realisations (seed {st['seed']}, "
+                        "overlapping realisation indices): copies, not new data"
+                    )
             seen.setdefault(st["seed"], []).append((p, (lo, lo + st["realisations"])))
     k = stages[0]
     ts = arrays[f"stage{k}_t"]
@@ -176,6 +197,8 @@ def load_state(path, runner=None):
         raise ValueError(f"saved run {path} was interrupted and holds no final state to start from")
     v = run["final_velocities"]
     if runner is not None and v.shape != (runner.R, runner.N, runner.dim):
-        raise ValueError(f"saved state {path} has shape {v.shape}; this run needs "
-                         f"{(runner.R, runner.N, runner.dim)} (realisations, particles, dim)")
+        raise ValueError(
+            f"saved state {path} has shape {v.shape}; this run needs "
+            f"{(runner.R, runner.N, runner.dim)} (realisations, particles, dim)"
+        )
     return v

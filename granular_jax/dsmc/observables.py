@@ -43,7 +43,9 @@ def bias_corrected_a2(a2, dim, particles):
 def mean_err(x, axis=0):
     x = np.asarray(x, float)
     n = x.shape[axis]
-    return x.mean(axis=axis), (x.std(axis=axis, ddof=1) / np.sqrt(n) if n > 1 else np.full(np.mean(x, axis=axis).shape, np.nan))
+    return x.mean(axis=axis), (
+        x.std(axis=axis, ddof=1) / np.sqrt(n) if n > 1 else np.full(np.mean(x, axis=axis).shape, np.nan)
+    )
 
 
 def beta_minus_1(T, T_s):
@@ -88,8 +90,14 @@ def speed_distribution(v, *, bins=40, c_max=4.0, a2=None):
     h = np.stack([np.histogram(c[r], edges)[0] / (N * w) for r in range(R)])
     mid = 0.5 * (edges[1:] + edges[:-1])
     norm = 2 / math.gamma(d / 2)
-    maxwell = norm * mid ** (d - 1) * np.exp(-mid**2)
+    maxwell = norm * mid ** (d - 1) * np.exp(-(mid**2))
     S2 = 0.5 * mid**4 - 0.5 * (d + 2) * mid**2 + d * (d + 2) / 8
     err = h.std(axis=0, ddof=1) / np.sqrt(R) if R > 1 else np.full(bins, np.nan)
-    return {"c": mid, "measured": h.mean(axis=0), "measured_err": err, "sonine": maxwell * (1 + a2 * S2),
-            "maxwell": maxwell, "a2": a2}
+    return {
+        "c": mid,
+        "measured": h.mean(axis=0),
+        "measured_err": err,
+        "sonine": maxwell * (1 + a2 * S2),
+        "maxwell": maxwell,
+        "a2": a2,
+    }

@@ -5,7 +5,8 @@ own step counter (a realisation that has reached an output time idles while
 others catch up), so its random words must be indexed by *its* counter, and
 threefry per candidate costs more than the collision itself on a CPU. The
 words here are integer hashes (Wellons' `lowbias32` mixer, two rounds per
-(key, counter), then one per word, SplitMix-style) of (per-realisation key, counter, lane); the per-realisation key comes from
+(key, counter), then one per word, SplitMix-style) of (per-realisation key, counter, lane); the
+per-realisation key comes from
 `jax.random.key(seed)` folded with r, so the stream of realisation r depends on
 (seed, r) alone: not on the number of realisations, the chunk size or the device.
 

@@ -28,12 +28,12 @@ import time
 import numpy as np
 
 from .. import theory
+from ..precision import float64
 from ..programme import (
     Drive,
     Duration,
     GaussianKick,
     Maxwellian,
-    MatchTemperature,
     Programme,
     ProgrammeError,
     RescaleTo,
@@ -41,7 +41,6 @@ from ..programme import (
     SonineState,
     Stage,
     SteadyState,
-    TemperatureCrossing,
 )
 from ..result import KovacsResult
 from . import observables as obs
@@ -49,7 +48,6 @@ from .calibration import calibrate, progress_bar
 from .ensemble import kovacs_statistics
 from .runner import Runner
 from .validate import check_settings
-from ..precision import float64
 
 __all__ = ["run_programme", "execute", "steady", "cool"]
 
@@ -119,16 +117,31 @@ def execute(programme: Programme, runner: Runner, c: float | None, *, record_all
         need_c(T_s)
         runner.set_drive(_xi2(T_s, c))
         runner.start_stage()
-        rec = {"name": stage.name, "T_s": T_s, "t": [], "T": [], "a2": [], "s": [], "gs2": [],
-               "inserted": len(records) < inserted, "a2_start": np.asarray(runner.a2, float).copy()}
+        rec = {
+            "name": stage.name,
+            "T_s": T_s,
+            "t": [],
+            "T": [],
+            "a2": [],
+            "s": [],
+            "gs2": [],
+            "inserted": len(records) < inserted,
+            "a2_start": np.asarray(runner.a2, float).copy(),
+        }
         records.append(rec)
         bar = _bar(runner.progress, stage.name or "stage")
         try:
             if isinstance(stage.end, Duration) and stage.end.s is not None:
                 _run_counts(stage, runner, rec, bar)
             elif isinstance(stage.end, Duration):
-                t_end = _t_of(stage.end.t if stage.end.t is not None else stage.end.tau,
-                              "t" if stage.end.t is not None else "tau", T_s, a, d, "the duration")
+                t_end = _t_of(
+                    stage.end.t if stage.end.t is not None else stage.end.tau,
+                    "t" if stage.end.t is not None else "tau",
+                    T_s,
+                    a,
+                    d,
+                    "the duration",
+                )
                 outs = [_t_of(x, stage.output_unit, T_s, a, d, "outputs") for x in stage.outputs]
                 targets = sorted(set([x for x in outs if x <= t_end * (1 + 1e-12)] + [t_end]))
                 out_set = set(outs)
@@ -144,7 +157,8 @@ def execute(programme: Programme, runner: Runner, c: float | None, *, record_all
                 direction = -1 if Tc < float(np.mean(runner.T)) else 1
                 if (direction < 0 and T_s >= Tc) or (direction > 0 and T_s <= Tc):
                     raise ProgrammeError(
-                        f"the stage drive (T_s = {T_s}) never takes T across the crossing temperature {Tc}")
+                        f"the stage drive (T_s = {T_s}) never takes T across the crossing temperature {Tc}"
+                    )
                 runner.run_until(np.inf, crossing=direction, T_cross=Tc, bar=bar)
                 runner.sync(None, crossing=direction)
             rec["t_end"] = runner.t0.copy()  # per-realisation stage-relative physical end (crossing) time
@@ -178,8 +192,10 @@ def counts_for(s_values, N):
 def _check_counts(stage, N):
     outs = counts_for(stage.outputs, N)
     if len(set(outs)) < len(outs):
-        raise ProgrammeError(f"outputs in s are closer than one collision (2/N = {2 / N:g} in s at particles = {N}): "
-                             "use fewer outputs or a longer s range")
+        raise ProgrammeError(
+            f"outputs in s are closer than one collision (2/N = {2 / N:g} in s at particles = {N}): "
+            "use fewer outputs or a longer s range"
+        )
     return outs
 
 
@@ -215,8 +231,9 @@ def _get_calibration(calibration, *, alpha, dim, particles, scheme, dtype, progr
     if alpha >= 1:
         return None
     if calibration is None:
-        calibration = calibrate(alpha=alpha, dim=dim, particles=particles, scheme=scheme, dtype=dtype,
-                                progress=progress, **cal_kw)
+        calibration = calibrate(
+            alpha=alpha, dim=dim, particles=particles, scheme=scheme, dtype=dtype, progress=progress, **cal_kw
+        )
     for k in ("c", "c_err", "a2_steady", "a2_steady_err"):
         if k not in calibration:
             raise ValueError(f"calibration must give {k}")
@@ -224,10 +241,28 @@ def _get_calibration(calibration, *, alpha, dim, particles, scheme, dtype, progr
 
 
 @float64
-def run_programme(programme: Programme, *, alpha, dim, particles, realisations, key_seed=0, dtype="float32",
-                  scheme="lazy", calibration=None, calibration_realisations=None, calibration_tau=None,
-                  chunk=20000, progress=None, out=None, n_boot=100, first_realisation=0,
-                  devices=None, group_size=None, candidates_per_step=None) -> KovacsResult:
+def run_programme(
+    programme: Programme,
+    *,
+    alpha,
+    dim,
+    particles,
+    realisations,
+    key_seed=0,
+    dtype="float32",
+    scheme="lazy",
+    calibration=None,
+    calibration_realisations=None,
+    calibration_tau=None,
+    chunk=20000,
+    progress=None,
+    out=None,
+    n_boot=100,
+    first_realisation=0,
+    devices=None,
+    group_size=None,
+    candidates_per_step=None,
+) -> KovacsResult:
     """Run a Kovacs-type programme with DSMC and return the final stage's outputs as a `KovacsResult`.
 
     **Arguments:**
@@ -251,22 +286,46 @@ def run_programme(programme: Programme, *, alpha, dim, particles, realisations, 
     combined with c_err/(2c); `extremum` from a fit with bootstrap errors; A2_ini = a2(t_w)/a2_s from
     bias-corrected a2 (meta `A2_ini_raw`: the ratio of the raw estimators).
     """
-    alpha = check_settings(alpha=alpha, dim=dim, particles=particles, realisations=realisations, dtype=dtype,
-                           scheme=scheme)
+    alpha = check_settings(
+        alpha=alpha, dim=dim, particles=particles, realisations=realisations, dtype=dtype, scheme=scheme
+    )
     if not isinstance(programme, Programme):
         raise ProgrammeError("programme must be a granular_jax.programme.Programme")
     from .calibration import realisations_for_run
 
     # sized from this run by default, so the calibration's error stays under ~0.4 of the run's own
-    cal_kw = ({"realisations": realisations_for_run(realisations, calibration_tau), "at_least": True}
-              if calibration_realisations is None else {"realisations": calibration_realisations})
+    cal_kw = (
+        {"realisations": realisations_for_run(realisations, calibration_tau), "at_least": True}
+        if calibration_realisations is None
+        else {"realisations": calibration_realisations}
+    )
     if calibration_tau is not None:
         cal_kw["tau"] = calibration_tau
-    runner = Runner(alpha=alpha, dim=dim, particles=particles, realisations=realisations, seed=key_seed,
-                    dtype=dtype, scheme=scheme, chunk=chunk, progress=progress, first_realisation=first_realisation,
-                    devices=devices, group_size=group_size, candidates_per_step=candidates_per_step)
-    cal = _get_calibration(calibration, alpha=alpha, dim=dim, particles=particles, scheme=scheme, dtype=dtype,
-                           progress=runner.progress, **cal_kw)
+    runner = Runner(
+        alpha=alpha,
+        dim=dim,
+        particles=particles,
+        realisations=realisations,
+        seed=key_seed,
+        dtype=dtype,
+        scheme=scheme,
+        chunk=chunk,
+        progress=progress,
+        first_realisation=first_realisation,
+        devices=devices,
+        group_size=group_size,
+        candidates_per_step=candidates_per_step,
+    )
+    cal = _get_calibration(
+        calibration,
+        alpha=alpha,
+        dim=dim,
+        particles=particles,
+        scheme=scheme,
+        dtype=dtype,
+        progress=runner.progress,
+        **cal_kw,
+    )
     if cal is None and any(not (isinstance(s.drive, Drive) and s.drive.T_s == 0) for s in programme.stages):
         raise ProgrammeError("alpha must be < 1 for a programme with a drive (no steady state at alpha = 1)")
     c = None if cal is None else cal["c"]
@@ -276,11 +335,25 @@ def run_programme(programme: Programme, *, alpha, dim, particles, realisations, 
     final = records[-1]
     if len(records) < len(programme.stages) + (isinstance(programme.initial, SteadyState)):
         # interrupted before the final stage: no curve (a window's records are not the final stage's)
-        final = dict(final, t=np.zeros(0), T=np.zeros((runner.R, 0)), a2=np.zeros((runner.R, 0)),
-                     s=np.zeros((runner.R, 0)), T_s=_final_T_s(programme, final), a2_start=None)
-    result = kovacs_result(final, programme, runner, cal, n_boot=n_boot, wall=wall,
-                           complete=(len(records) >= len(programme.stages) and not runner.interrupted),
-                           records=records)
+        final = dict(
+            final,
+            t=np.zeros(0),
+            T=np.zeros((runner.R, 0)),
+            a2=np.zeros((runner.R, 0)),
+            s=np.zeros((runner.R, 0)),
+            T_s=_final_T_s(programme, final),
+            a2_start=None,
+        )
+    result = kovacs_result(
+        final,
+        programme,
+        runner,
+        cal,
+        n_boot=n_boot,
+        wall=wall,
+        complete=(len(records) >= len(programme.stages) and not runner.interrupted),
+        records=records,
+    )
     if out is not None:
         from .io import save_run
 
@@ -304,8 +377,7 @@ def _t_w(records):
     return sum((np.asarray(r["t_end"], float) for r in win), np.zeros_like(np.asarray(records[-1]["a2_start"])))
 
 
-def kovacs_result(final, programme, runner, cal, *, n_boot=100, wall=None, complete=True,
-                  records=None) -> KovacsResult:
+def kovacs_result(final, programme, runner, cal, *, n_boot=100, wall=None, complete=True, records=None) -> KovacsResult:
     a, d, N = runner.alpha, runner.dim, runner.N
     T_s = final["T_s"]
     tau = theory.tau_of_t(final["t"], T_s, a, d) if T_s > 0 else np.asarray(final["t"])
@@ -343,7 +415,7 @@ def kovacs_result(final, programme, runner, cal, *, n_boot=100, wall=None, compl
         "B": None,  # not measured by the DSMC engine (see `granular-jax fit-b`)
         "calibration": None if cal is None else {k: cal[k] for k in ("c", "c_err", "a2_steady", "a2_steady_err")},
         "a2_estimator": "per-realisation (d/(d+2)) m4/m2^2 - 1 about the centre of mass, averaged; "
-                        "bias about -(2 + (d+12) a2)/(d N)",
+        "bias about -(2 + (d+12) a2)/(d N)",
         "a2_bias_estimate": float(obs.a2_bias(a2m[-1], d, N)) if K else None,
         "collisions_per_particle": (np.mean(final["s"], axis=0) if K else np.zeros(0)),
         # "tau" (the grid is tau or t) or "s": then `tau` is each output's mean over realisations of the
@@ -351,8 +423,12 @@ def kovacs_result(final, programme, runner, cal, *, n_boot=100, wall=None, compl
         "output_grid": "s" if by_count else "time",
         # event sampling: an s output is the state right after a collision, weighted by the collision rate,
         # so its steady-state <T> sits O(1/N) below the time-grid calibration's T_s (docs/dsmc.md)
-        "s_grid_offset_note": ("beta - 1 on an s grid carries an O(1/N) positive offset against the time-grid "
-                               "T_s (about +0.1/N in the steady state)") if by_count else None,
+        "s_grid_offset_note": (
+            "beta - 1 on an s grid carries an O(1/N) positive offset against the time-grid "
+            "T_s (about +0.1/N in the steady state)"
+        )
+        if by_count
+        else None,
         "tau_spread": (np.std(tau_r, axis=0) if by_count and K else None),
         "T_err": Te,
         "candidates": runner.candidates,
@@ -365,17 +441,43 @@ def kovacs_result(final, programme, runner, cal, *, n_boot=100, wall=None, compl
         "wall_s": wall,
         "programme": programme.to_dict(),
     }
-    return KovacsResult(tau=tau, beta_minus_1=b, a2=a2m, A2_ini=A2_ini, extremum=extremum, engine="dsmc",
-                        beta_minus_1_err=b_err, a2_err=a2e, A2_ini_err=A2_ini_err, T=Tm, meta=meta)
+    return KovacsResult(
+        tau=tau,
+        beta_minus_1=b,
+        a2=a2m,
+        A2_ini=A2_ini,
+        extremum=extremum,
+        engine="dsmc",
+        beta_minus_1_err=b_err,
+        a2_err=a2e,
+        A2_ini_err=A2_ini_err,
+        T=Tm,
+        meta=meta,
+    )
 
 
 @float64
-def steady(*, alpha, dim, particles, realisations, seed=0, dtype="float32", scheme="lazy", tau=20.0,
-           relax_tau=5.0, dtau=0.25, progress=None, chunk=20000, kick_every=None) -> dict:
+def steady(
+    *,
+    alpha,
+    dim,
+    particles,
+    realisations,
+    seed=0,
+    dtype="float32",
+    scheme="lazy",
+    tau=20.0,
+    relax_tau=5.0,
+    dtau=0.25,
+    progress=None,
+    chunk=20000,
+    kick_every=None,
+) -> dict:
     """Heated steady state: a2, a2_err, T, T_err with T in units of T_s of (1.11) (measured over `tau`
     after `relax_tau` of relaxation, both in the rescaled time (1.18)); also the bias-corrected a2 and theory."""
-    alpha = check_settings(alpha=alpha, dim=dim, particles=particles, realisations=realisations, dtype=dtype,
-                           scheme=scheme)
+    alpha = check_settings(
+        alpha=alpha, dim=dim, particles=particles, realisations=realisations, dtype=dtype, scheme=scheme
+    )
     if alpha >= 1:
         raise ValueError("alpha must be < 1 for a heated steady state (an elastic driven gas heats forever)")
     for name, x in (("tau", tau), ("relax-tau", relax_tau)):
@@ -384,9 +486,21 @@ def steady(*, alpha, dim, particles, realisations, seed=0, dtype="float32", sche
     from .calibration import steady_series
 
     t0 = time.perf_counter()
-    T, a2, Ts_th, r = steady_series(alpha=alpha, dim=dim, particles=particles, realisations=realisations,
-                                    seed=seed, dtype=dtype, scheme=scheme, tau=tau, relax_tau=relax_tau, dtau=dtau,
-                                    progress=progress, chunk=chunk, kick_every=kick_every)
+    T, a2, Ts_th, r = steady_series(
+        alpha=alpha,
+        dim=dim,
+        particles=particles,
+        realisations=realisations,
+        seed=seed,
+        dtype=dtype,
+        scheme=scheme,
+        tau=tau,
+        relax_tau=relax_tau,
+        dtau=dtau,
+        progress=progress,
+        chunk=chunk,
+        kick_every=kick_every,
+    )
     Tm, Te = obs.mean_err(T.mean(axis=1))
     am, ae = obs.mean_err(a2.mean(axis=1))
     if r.interrupted:  # Ctrl-C during sampling: the outputs taken so far, flagged
@@ -400,18 +514,38 @@ def steady(*, alpha, dim, particles, realisations, seed=0, dtype="float32", sche
         "a2_theory": float(theory.a2_steady(alpha, dim)),
         "c": float(Tm * Ts_th),
         "c_err": float(Te * Ts_th),
-        "alpha": alpha, "dim": dim, "particles": particles, "realisations": realisations, "seed": seed,
-        "dtype": dtype, "scheme": scheme, "tau": tau, "relax_tau": relax_tau,
+        "alpha": alpha,
+        "dim": dim,
+        "particles": particles,
+        "realisations": realisations,
+        "seed": seed,
+        "dtype": dtype,
+        "scheme": scheme,
+        "tau": tau,
+        "relax_tau": relax_tau,
         "kick_every": r.base_cfg.kick_every if scheme == "kicks" else None,
-        "candidates": r.candidates, "majorant_violations": r.majorant_violations(),
+        "candidates": r.candidates,
+        "majorant_violations": r.majorant_violations(),
         "interrupted": bool(r.interrupted),
         "wall_s": time.perf_counter() - t0,
     }
 
 
 @float64
-def cool(*, alpha, dim, particles, realisations, seed=0, dtype="float32", s_relax=None, s_measure=None,
-         dlnT=0.1, progress=None, chunk=20000) -> dict:
+def cool(
+    *,
+    alpha,
+    dim,
+    particles,
+    realisations,
+    seed=0,
+    dtype="float32",
+    s_relax=None,
+    s_measure=None,
+    dlnT=0.1,
+    progress=None,
+    chunk=20000,
+) -> dict:
     """Free cooling from a Maxwellian at T = 1 (xi = 0): Haff's law and the homogeneous cooling state.
 
     After `s_relax` collisions per particle (default 10/(1 - alpha^2), several a2 relaxation times),
@@ -429,8 +563,16 @@ def cool(*, alpha, dim, particles, realisations, seed=0, dtype="float32", s_rela
     s_measure = 10.0 / (1 - alpha**2) if s_measure is None else float(s_measure)
     z0 = float(theory.zeta0(alpha, dim))
     t0 = time.perf_counter()
-    r = Runner(alpha=alpha, dim=dim, particles=particles, realisations=realisations, seed=seed, dtype=dtype,
-               chunk=chunk, progress=progress)
+    r = Runner(
+        alpha=alpha,
+        dim=dim,
+        particles=particles,
+        realisations=realisations,
+        seed=seed,
+        dtype=dtype,
+        chunk=chunk,
+        progress=progress,
+    )
     r.init_velocities("maxwellian", T=1.0)
     r.set_drive(0.0)
     r.start_stage()
@@ -445,7 +587,10 @@ def cool(*, alpha, dim, particles, realisations, seed=0, dtype="float32", s_rela
         for t in times:
             r.run_until(t)
             m = r.sync(t)
-            Ts.append(m["T"]); a2s.append(m["a2"]); ss.append(2.0 * m["n_acc"] / particles); gs.append(m["gs2"])
+            Ts.append(m["T"])
+            a2s.append(m["a2"])
+            ss.append(2.0 * m["n_acc"] / particles)
+            gs.append(m["gs2"])
             if bar is not None:
                 bar.update(1)
     except KeyboardInterrupt:
@@ -457,9 +602,9 @@ def cool(*, alpha, dim, particles, realisations, seed=0, dtype="float32", s_rela
     finally:
         if bar is not None:
             bar.close()
-    T = np.asarray(Ts).T[:, n_rel - 1:]
+    T = np.asarray(Ts).T[:, n_rel - 1 :]
     a2 = np.asarray(a2s).T[:, n_rel:]
-    s = np.asarray(ss).T[:, n_rel - 1:]
+    s = np.asarray(ss).T[:, n_rel - 1 :]
     gs2 = np.asarray(gs).T[:, n_rel:]
     lnT = np.log(T)
     sc = s - s.mean(axis=1, keepdims=True)
@@ -487,11 +632,17 @@ def cool(*, alpha, dim, particles, realisations, seed=0, dtype="float32", s_rela
         "cooling_rate_sonine_finite_N": rate_son * particles / (particles - 1),
         "a2_bias_corrected": a2c,
         "a2_hcs_theory": float(theory.a2_hcs(alpha, dim)),
-        "energy_balance": float(np.max(np.abs(
-            (T0 - T1) - (1 - alpha**2) / 4 * gs2 * 2 / (dim * particles)) / T0)),
-        "alpha": alpha, "dim": dim, "particles": particles, "realisations": realisations, "seed": seed,
-        "dtype": dtype, "s_relax": s_relax, "s_measure": s_measure,
-        "candidates": r.candidates, "majorant_violations": r.majorant_violations(),
+        "energy_balance": float(np.max(np.abs((T0 - T1) - (1 - alpha**2) / 4 * gs2 * 2 / (dim * particles)) / T0)),
+        "alpha": alpha,
+        "dim": dim,
+        "particles": particles,
+        "realisations": realisations,
+        "seed": seed,
+        "dtype": dtype,
+        "s_relax": s_relax,
+        "s_measure": s_measure,
+        "candidates": r.candidates,
+        "majorant_violations": r.majorant_violations(),
         "interrupted": bool(r.interrupted),
         "wall_s": time.perf_counter() - t0,
     }

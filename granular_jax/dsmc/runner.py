@@ -17,12 +17,12 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from ..cores import default_devices
+from ..precision import float64
 from . import engine, rng
 from .collisions import beta1
 from .initial import generator, maxwellian, sonine_or_gamma
 from .state import Config, new_ensemble
-from ..cores import default_devices
-from ..precision import float64
 from .thermostat import kick_every as paper_kick_every
 
 __all__ = ["Runner"]
@@ -31,15 +31,29 @@ _G_MAX0 = 7.0  # initial majorant in units of sqrt(T): violations are then rare 
 # corrected candidate is tested against a majorant chosen after seeing it, a small bias when frequent)
 
 
-
-
 class Runner:
     """An ensemble of `realisations` systems of `particles` particles, stepped on the host's command."""
 
     @float64
-    def __init__(self, *, alpha, dim, particles, realisations, seed=0, dtype="float32", scheme="lazy",
-                 chunk=20000, progress=None, first_realisation=0, devices=None, kick_every=None, group_size=None,
-                 adapt_majorant=True, candidates_per_step=None):
+    def __init__(
+        self,
+        *,
+        alpha,
+        dim,
+        particles,
+        realisations,
+        seed=0,
+        dtype="float32",
+        scheme="lazy",
+        chunk=20000,
+        progress=None,
+        first_realisation=0,
+        devices=None,
+        kick_every=None,
+        group_size=None,
+        adapt_majorant=True,
+        candidates_per_step=None,
+    ):
         """`kick_every`: the "kicks" scheme's interval N_c in accepted collisions (default the paper's
         max(1, round(N/1000))); ignored by "lazy".
 
@@ -65,9 +79,16 @@ class Runner:
         self.chunk = int(chunk)
         self.progress = sys.stderr.isatty() if progress is None else bool(progress)
         self.first = int(first_realisation)
-        self.base_cfg = Config(particles=self.N, dim=self.dim, scheme=scheme, noise=True, crossing=0,
-                               kick_every=_kick_every(kick_every, self.N), dtype=dtype,
-                               adapt_majorant=bool(adapt_majorant))
+        self.base_cfg = Config(
+            particles=self.N,
+            dim=self.dim,
+            scheme=scheme,
+            noise=True,
+            crossing=0,
+            kick_every=_kick_every(kick_every, self.N),
+            dtype=dtype,
+            adapt_majorant=bool(adapt_majorant),
+        )
         self._setup_devices(devices)
         self._setup_groups(group_size)
         K = default_block(self.N) if candidates_per_step is None else candidates_per_step
@@ -148,8 +169,9 @@ class Runner:
         key = rng.realisation_keys(self.seed, self.first, self.Rp)
         self.state = new_ensemble(jnp.asarray(vint), key, jnp.full((self.Rp,), _G_MAX0, self.np_dtype), self.block)
         # candidate k happens at internal time k * dt: the first one at dt, not at 0
-        self.state = engine.eqx_replace(self.state, t=jnp.full((self.Rp,), time_per_candidate(_G_MAX0, N, d),
-                                                                self.np_dtype), done=self._idle())
+        self.state = engine.eqx_replace(
+            self.state, t=jnp.full((self.Rp,), time_per_candidate(_G_MAX0, N, d), self.np_dtype), done=self._idle()
+        )
         self.state = self._place(self.state)
         c2 = np.sum(v * v, axis=-1)
         self.T = Tr
@@ -167,8 +189,9 @@ class Runner:
     def _cfg(self, crossing=0, count_stop=False):
         import dataclasses
 
-        return dataclasses.replace(self.base_cfg, noise=self.xi2 > 0, crossing=int(crossing),
-                                   count_stop=bool(count_stop))
+        return dataclasses.replace(
+            self.base_cfg, noise=self.xi2 > 0, crossing=int(crossing), count_stop=bool(count_stop)
+        )
 
     def _xi2_int(self):
         return jnp.asarray(self._pad(self.xi2 / self.scale**3), self.np_dtype)
@@ -199,8 +222,9 @@ class Runner:
         c0 = self.counts()[0]
         try:
             while True:
-                self.state, it, more = self._advance(self.state, alpha, xi2, target, Tc, ns, max_iter, cfg=cfg,
-                                                     groups=self.groups)
+                self.state, it, more = self._advance(
+                    self.state, alpha, xi2, target, Tc, ns, max_iter, cfg=cfg, groups=self.groups
+                )
                 it = np.asarray(it).reshape(-1)  # loop iterations of each group (devices x groups)
                 if bar is not None:
                     bar.update(int(np.sum(it)) // it.size)
@@ -226,8 +250,12 @@ class Runner:
         n_acc = np.asarray(s.n_acc)[:R]
         ev = np.zeros(self.R) if extra_var is None else np.asarray(extra_var, float) / self.scale**2
         self.state, lam, T_int, a2 = self._synchronise(
-            s, self._xi2_int(), jnp.asarray(self._pad(t_int), self.np_dtype),
-            jnp.asarray(self._pad(ev), self.np_dtype), cfg=cfg)
+            s,
+            self._xi2_int(),
+            jnp.asarray(self._pad(t_int), self.np_dtype),
+            jnp.asarray(self._pad(ev), self.np_dtype),
+            cfg=cfg,
+        )
         T_int = np.asarray(T_int, float)[:R]
         T = T_int * self.scale**2
         self.t0 = self.t0 + t_int / self.scale
@@ -265,8 +293,10 @@ class Runner:
     def counts(self):
         """(candidates, accepted collisions) since the stage start, summed over the realisations (int)."""
         s = self.state
-        return (int(np.sum(np.asarray(s.n_cand, np.int64)[: self.R])),
-                int(np.sum(np.asarray(s.n_acc, np.int64)[: self.R])))
+        return (
+            int(np.sum(np.asarray(s.n_cand, np.int64)[: self.R])),
+            int(np.sum(np.asarray(s.n_acc, np.int64)[: self.R])),
+        )
 
     @float64
     def velocities(self):

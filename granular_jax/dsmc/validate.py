@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-
 from ..programme import check_alpha, check_dim
 from .state import SCHEMES
 

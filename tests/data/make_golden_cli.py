@@ -28,15 +28,80 @@ COMMANDS = {
     "theory_d3": ["theory", "--alpha", "0.8", "--dim", "3", "--json"],
     "kovacs_theory": ["kovacs", "--alpha", "0.3", "--engine", "theory", "--outputs", "6", "--tau-max", "1", "--json"],
     "kovacs_sonine": ["kovacs", "--alpha", "0.3", "--engine", "sonine", "--outputs", "6", "--tau-max", "1", "--json"],
-    "kovacs_sonine_heating": ["kovacs", "--alpha", "0.8", "--engine", "sonine", "--protocol", "heating",
-                              "--outputs", "5", "--tau-max", "1", "--json"],
-    "kovacs_dsmc": ["kovacs", "--alpha", "0.3", "--engine", "dsmc", "--particles", "64", "--realisations", "16",
-                    "--tau-max", "0.3", "--outputs", "4", "--calibration-realisations", "16", "--calibration-tau", "2",
-                    "--json", "--out", "{out}"],
-    "kovacs_dsmc_f64": ["kovacs", "--alpha", "0.8", "--engine", "dsmc", "--particles", "32", "--realisations", "8",
-                        "--dtype", "float64", "--tau-max", "0.2", "--outputs", "3", "--calibration-realisations", "8",
-                        "--calibration-tau", "1", "--json", "--out", "{out}"],
-    "steady": ["steady", "--alpha", "0.3", "--particles", "64", "--realisations", "8", "--tau", "1", "--relax-tau", "1", "--json"],
+    "kovacs_sonine_heating": [
+        "kovacs",
+        "--alpha",
+        "0.8",
+        "--engine",
+        "sonine",
+        "--protocol",
+        "heating",
+        "--outputs",
+        "5",
+        "--tau-max",
+        "1",
+        "--json",
+    ],
+    "kovacs_dsmc": [
+        "kovacs",
+        "--alpha",
+        "0.3",
+        "--engine",
+        "dsmc",
+        "--particles",
+        "64",
+        "--realisations",
+        "16",
+        "--tau-max",
+        "0.3",
+        "--outputs",
+        "4",
+        "--calibration-realisations",
+        "16",
+        "--calibration-tau",
+        "2",
+        "--json",
+        "--out",
+        "{out}",
+    ],
+    "kovacs_dsmc_f64": [
+        "kovacs",
+        "--alpha",
+        "0.8",
+        "--engine",
+        "dsmc",
+        "--particles",
+        "32",
+        "--realisations",
+        "8",
+        "--dtype",
+        "float64",
+        "--tau-max",
+        "0.2",
+        "--outputs",
+        "3",
+        "--calibration-realisations",
+        "8",
+        "--calibration-tau",
+        "1",
+        "--json",
+        "--out",
+        "{out}",
+    ],
+    "steady": [
+        "steady",
+        "--alpha",
+        "0.3",
+        "--particles",
+        "64",
+        "--realisations",
+        "8",
+        "--tau",
+        "1",
+        "--relax-tau",
+        "1",
+        "--json",
+    ],
     "cool": ["cool", "--alpha", "0.3", "--particles", "64", "--realisations", "8", "--json"],
 }
 
@@ -52,8 +117,9 @@ def run_all(names=None):
     env.pop("XLA_FLAGS", None)
     with tempfile.TemporaryDirectory() as tmp:
         res = os.path.join(tmp, "res.json")
-        p = subprocess.run([sys.executable, __file__, "--child", res, *names], env=env, capture_output=True,
-                           text=True, timeout=900)
+        p = subprocess.run(
+            [sys.executable, __file__, "--child", res, *names], env=env, capture_output=True, text=True, timeout=900
+        )
         if p.returncode:
             raise RuntimeError(f"exit {p.returncode}: {p.stderr[-3000:]}")
         return json.loads(Path(res).read_text())
@@ -78,8 +144,11 @@ def _child(res, names):
             r = {"argv": COMMANDS[name], "stdout": json.loads(buf.getvalue())}
             if os.path.exists(npz):
                 z = np.load(npz)
-                r["arrays"] = {k: {"dtype": str(z[k].dtype), "shape": list(z[k].shape), "values": z[k].ravel().tolist()}
-                               for k in z.files if k != "header" and z[k].dtype.kind == "f"}
+                r["arrays"] = {
+                    k: {"dtype": str(z[k].dtype), "shape": list(z[k].shape), "values": z[k].ravel().tolist()}
+                    for k in z.files
+                    if k != "header" and z[k].dtype.kind == "f"
+                }
                 os.remove(npz)
             out[name] = r
     Path(res).write_text(json.dumps(out))
