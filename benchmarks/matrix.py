@@ -23,7 +23,8 @@ received, and the per-realisation clocks and counters, which matter only at smal
 fits. The synchronisation's working set is about 3.3x (d = 2) to 3.5x (d = 3) the state
 (docs/performance.md, Memory), so the practical limit is that much lower.
 
-`granular_jax` switches JAX's x64 mode on at import, so float32 and float64 rows run under the same mode.
+Every row runs through `bench`, whose calls are x64-scoped (granular_jax.precision): float32 and float64 rows
+run under the same mode.
 """
 
 from __future__ import annotations

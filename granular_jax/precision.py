@@ -8,8 +8,8 @@ values (floats, numpy arrays) runs inside `jax.enable_x64(True)`, and what it re
 
 Rules (tests/test_precision.py):
 - already in x64 mode (an enclosing entry point, or a user who enabled it): the function is called as it is;
-- called with traced arguments (inside the user's own `jit`/`grad`) while x64 is off: called as it is, in the
-  user's precision (switching mode in the middle of a trace would mix dtypes);
+- called inside the user's own trace (`jit`, `grad`, `scan`..., with traced or constant arguments) while x64 is
+  off: called as it is, in the user's precision (switching mode in the middle of a trace would mix dtypes);
 - otherwise: called inside `jax.enable_x64(True)`; JAX arrays in the result become numpy arrays (other
   leaves, e.g. equinox modules' static fields, are kept).
 DSMC's state keeps its own dtype (float32 by default) whatever the mode: the engine creates it explicitly.
@@ -30,7 +30,15 @@ def x64_enabled() -> bool:
     return bool(jax.config.jax_enable_x64)
 
 
-def _traced(args, kwargs) -> bool:
+def _tracing(args, kwargs) -> bool:
+    """Inside a trace (the user's jit/grad/scan, even with constant arguments), or given traced arguments."""
+    try:  # JAX's own test for "no transformation is active"; private, hence the fallback to the arguments
+        from jax._src.core import trace_state_clean
+
+        if not trace_state_clean():
+            return True
+    except ImportError:  # pragma: no cover - a JAX without it
+        pass
     return any(isinstance(x, jax.core.Tracer) for x in jax.tree_util.tree_leaves((args, kwargs)))
 
 
@@ -43,10 +51,10 @@ def float64(fn):
 
     @functools.wraps(fn)
     def wrapper(*args, **kwargs):
-        if x64_enabled() or _traced(args, kwargs):
+        if x64_enabled() or _tracing(args, kwargs):
             return fn(*args, **kwargs)
         with jax.enable_x64(True):
             return _to_host(fn(*args, **kwargs))
 
-    wrapper.__float64__ = True  # marks entry points (tests/test_precision.py lists them)
+    wrapper.__float64__ = True  # marks entry points (tests/test_precision.py checks the public API wears it)
     return wrapper

@@ -315,20 +315,37 @@ def test_extremum_fit_outside_the_grid_or_at_its_bound_gives_none():
     assert ex["fit_status"] in ("at bound", "outside grid")
 
 
-def test_a_wrapping_candidate_counter_is_an_error_not_a_repeated_stream():
+@pytest.mark.parametrize("devices, group_size", [(1, None), (2, None), (1, 1)])
+def test_a_wrapping_candidate_counter_is_an_error_not_a_repeated_stream(devices, group_size):
     """rng.py's uint32 counter: a realisation 2^32 candidates in would reuse its random words; the loop
-    checks for the wrap (eqx.error_if) and raises, naming the cause."""
+    (one device, sharded, in groups) and the synchronisation check for the wrap (eqx.error_if) and raise,
+    naming the cause."""
     import equinox as eqx
     import jax
     import jax.numpy as jnp
 
-    r = Runner(alpha=0.3, dim=2, particles=16, realisations=3, seed=0, progress=False, devices=jax.devices()[:1])
+    if len(jax.devices()) < devices:
+        pytest.skip("needs two host devices")
+    r = Runner(
+        alpha=0.3,
+        dim=2,
+        particles=16,
+        realisations=3,
+        seed=0,
+        progress=False,
+        devices=jax.devices()[:devices],
+        group_size=group_size,
+    )
     r.init_velocities()
     r.set_drive(1.0)
     r.start_stage()
     r.run_until(0.05)  # far from the wrap: fine
-    near = jnp.full_like(r.state.counter, 2**32 - 5)
-    r.state = eqx.tree_at(lambda s: s.counter, r.state, near)
+    r.state = eqx.tree_at(lambda s: s.counter, r.state, jnp.full_like(r.state.counter, 2**32 - 5))
     with pytest.raises(Exception, match="counter wrapped"):
         r.run_until(0.5)
+        jax.block_until_ready(r.state.counter)
+    # a sync at the last counter value wraps it too
+    r.state = eqx.tree_at(lambda s: s.counter, r.state, jnp.full_like(r.state.counter, 2**32 - 1))
+    with pytest.raises(Exception, match="counter wrapped"):
+        r.sync()
         jax.block_until_ready(r.state.counter)

@@ -15,7 +15,7 @@ B_TRUE, A2S_TRUE, A2_INI = 1.92, 0.066, 0.152
 
 def synthetic(seed, M=200, sigma=0.03, rho=0.9):
     """ODE curve plus per-realisation AR(1) noise along tau (correlation rho between neighbours)."""
-    true = np.asarray(fit.model_a2(jnp.array([B_TRUE, A2S_TRUE]), jnp.asarray(TAU), A2_INI))
+    true = np.asarray(fit.model_a2(np.array([B_TRUE, A2S_TRUE]), TAU, A2_INI))
     rng = np.random.default_rng(seed)
     z = np.zeros((M, len(TAU)))
     z[:, 0] = rng.normal(size=M)
@@ -56,7 +56,7 @@ def test_recovers_B_over_many_seeds():
 
 
 def test_noise_free_curve_is_recovered_exactly():
-    true = np.asarray(fit.model_a2(jnp.array([B_TRUE, A2S_TRUE]), jnp.asarray(TAU), A2_INI))
+    true = np.asarray(fit.model_a2(np.array([B_TRUE, A2S_TRUE]), TAU, A2_INI))
     f = fit.fit_B(TAU, true, np.full_like(TAU, 1e-4), alpha=0.3, window=(0.0, 0.5))
     # the optimiser stops at 1e-6 relative (LM tolerance); allow 1e-5
     assert f.B == pytest.approx(B_TRUE, rel=1e-5)
@@ -113,7 +113,7 @@ def test_fixed_a2s_recovers_B_and_shrinks_its_error():
 def test_fixed_a2s_error_is_propagated_with_its_sensitivity():
     # Noise-free curve: B(a2_s) by central finite difference gives dB/da2_s; the Jacobian error with
     # a2_steady_err = e must equal sqrt(base^2 + (dB/da2_s e)^2), and the bootstrap error must grow.
-    true = np.asarray(fit.model_a2(jnp.array([B_TRUE, A2S_TRUE]), jnp.asarray(TAU), A2_INI))
+    true = np.asarray(fit.model_a2(np.array([B_TRUE, A2S_TRUE]), TAU, A2_INI))
     err = np.full_like(TAU, 1e-3)
     h, e = 1e-4, 2e-3
     Bp = fit.fit_B(TAU, true, err, alpha=0.3, window=(0.0, 0.5), a2_steady=A2S_TRUE + h).B
@@ -136,7 +136,7 @@ def test_fixed_a2s_error_is_propagated_with_its_sensitivity():
 
 @pytest.mark.slow  # its own compilation (a2_ini free with a2_s fixed): ~10 s
 def test_fixed_a2s_with_fitted_a2_ini_is_exact_on_a_noise_free_curve():
-    true = np.asarray(fit.model_a2(jnp.array([B_TRUE, A2S_TRUE]), jnp.asarray(TAU), A2_INI))
+    true = np.asarray(fit.model_a2(np.array([B_TRUE, A2S_TRUE]), TAU, A2_INI))
     f = fit.fit_B(TAU, true, np.full_like(TAU, 1e-4), alpha=0.3, window=(0.0, 0.5), a2_steady=A2S_TRUE, fit_a2_ini=True)
     assert f.B == pytest.approx(B_TRUE, rel=1e-5)
     assert f.A2_ini_fit == pytest.approx(A2_INI / A2S_TRUE, rel=1e-5)

@@ -81,6 +81,10 @@ def test_float64_rules():
     assert isinstance(host, np.ndarray) and host.dtype == np.float64
     traced = jax.jit(lambda a: theory.zeta0(a, 2))(jnp.float32(0.3))
     assert traced.dtype == jnp.float32
+    # constants inside the user's own trace: the user's precision too (no x64 switch mid-trace)
+    const = jax.jit(lambda x: x * theory.zeta0(0.9))(jnp.float32(1.0))
+    assert const.dtype == jnp.float32
+    np.testing.assert_allclose(np.asarray(const), theory.zeta0(0.9), rtol=1e-6)
     np.testing.assert_allclose(np.asarray(traced), host, rtol=1e-6)
     with jax.enable_x64(True):
         inside = theory.zeta0(0.3, 2)
@@ -93,3 +97,41 @@ def test_float64_rules():
     out = pair()
     assert out["n"] == 3 and isinstance(out["a"], np.ndarray) and out["a"].dtype == np.float64
     assert not x64_enabled()
+
+
+def test_the_public_api_wears_float64():
+    """Every public function of the modules users call with host values is an x64-scoped entry point, but for
+    an explicit list of those that compute nothing in JAX (or are kernels, traced inside an entry point)."""
+    import inspect
+
+    from granular_jax import figures, fit, kovacs, sonine, sweep, theory
+    from granular_jax.dsmc import calibration, run
+    from granular_jax.dsmc.bench import bench
+    from granular_jax.dsmc.runner import Runner
+
+    no_jax = {  # numpy/Python only, classes, constants, or kernels
+        "theory": {"ALPHA_C"},
+        "sonine": {"SonineModel", "Tolerances", "physical_rhs", "rescaled_rhs"},
+        "kovacs": {"check_alpha", "check_dim", "SUPPORTED_DIMS"},
+        "fit": {"BFit", "default_window"},
+        "sweep": {"SweepSpec", "load_sweep", "SweepError", "point_id"},
+        "calibration": {"CALIBRATION_SEED", "DEFAULTS", "realisations_for_run"},
+        "run": set(),
+        "figures": set(),
+    }
+    missing = []
+    for mod in (theory, sonine, kovacs, fit, sweep, figures, calibration, run):
+        name = mod.__name__.rsplit(".", 1)[-1]
+        for attr in mod.__all__:
+            obj = getattr(mod, attr)
+            if attr in no_jax[name] or not callable(obj):
+                continue
+            if not getattr(obj, "__float64__", False):
+                missing.append(f"{mod.__name__}.{attr}")
+    assert getattr(sonine.SonineModel.from_alpha, "__float64__", False)
+    assert getattr(bench, "__float64__", False)
+    for attr, fn in inspect.getmembers(Runner, inspect.isfunction):
+        if not attr.startswith("_") or attr == "__init__":
+            if not getattr(fn, "__float64__", False):
+                missing.append(f"Runner.{attr}")
+    assert not missing, missing

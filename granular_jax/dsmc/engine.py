@@ -262,9 +262,11 @@ def trace_counts() -> dict:
     return {"advance": eqx.debug.get_num_traces(_advance), "synchronise": eqx.debug.get_num_traces(_synchronise)}
 
 
-def _counter_wrapped(before, after):
-    """The uint32 counter wrapped during one call (a call draws far fewer than 2^32 candidates)."""
-    return jnp.any(after < before)
+def _check_counter(state, before):
+    """Raise if the uint32 counter wrapped since `before` (a call draws far fewer than 2^32 candidates). The
+    check guards the counter leaf alone: on the whole state, error_if's cond would copy every array."""
+    counter = eqx.error_if(state.counter, jnp.any(state.counter < before), _WRAP_MESSAGE)
+    return eqx_replace(state, counter=counter)
 
 
 @eqx.debug.assert_max_traces(max_traces=None)  # counts traces only: trace_counts()
@@ -281,8 +283,7 @@ def _advance(state: Ensemble, alpha, xi2, target, T_cross, n_stop, max_iter, cfg
     counter0 = state.counter
     if groups == 1:
         state, it, more = _advance_group(state, alpha, xi2, target, T_cross, n_stop, max_iter, cfg)
-        state = eqx.error_if(state, _counter_wrapped(counter0, state.counter), _WRAP_MESSAGE)
-        return state, it[None], more
+        return _check_counter(state, counter0), it[None], more
 
     def split(x):
         return x.reshape((groups, x.shape[0] // groups) + x.shape[1:])
@@ -294,8 +295,7 @@ def _advance(state: Ensemble, alpha, xi2, target, T_cross, n_stop, max_iter, cfg
     per = (state, xi2, target, T_cross, n_stop)
     state, it, more = jax.lax.map(one, jax.tree_util.tree_map(split, per))
     state = jax.tree_util.tree_map(lambda x: x.reshape((-1,) + x.shape[2:]), state)
-    state = eqx.error_if(state, _counter_wrapped(counter0, state.counter), _WRAP_MESSAGE)
-    return state, it, jnp.any(more)
+    return _check_counter(state, counter0), it, jnp.any(more)
 
 
 @functools.partial(jax.jit, static_argnames=("cfg", "groups"))
@@ -325,6 +325,7 @@ def _synchronise(state: Ensemble, xi2, t_sync, extra_var, cfg: Config):
     Returns (state, lam, T_int, m4_ratio) with lam the velocity factor applied
     (physical scale must be divided by lam) and T_int, a2 measured before renormalising.
     """
+    counter0 = state.counter
     R, N, d1 = state.vs.shape
     d = d1 - 1
     if cfg.noise:
@@ -368,7 +369,7 @@ def _synchronise(state: Ensemble, xi2, t_sync, extra_var, cfg: Config):
         T_adapt=jnp.ones((R,), v.dtype),  # the internal T after renormalising
         **extra,
     )
-    return state, lam, T_int, a2
+    return _check_counter(state, counter0), lam, T_int, a2
 
 
 @functools.lru_cache(maxsize=None)
