@@ -311,7 +311,9 @@ def _plot(args):
     elif args.kind == "A2-map":
         fig = plots.plot_A2_map(ds)
     else:
-        fits = plots.B_fits_of_sweep(ds)
+        from .fit import B_fits_of_sweep
+
+        fits = B_fits_of_sweep(ds)  # the fitter fits; the plot draws
         if not fits:
             raise CLIError("no point of this sweep has a2 error bars to fit B to (B needs a dsmc sweep)")
         fig = plots.plot_B_vs_alpha(fits, dim=int(ds.attrs.get("dim", 2)))

@@ -38,6 +38,7 @@ import numpy as np
 import optimistix as optx
 
 from . import theory
+from .dsmc import io as _io
 from .precision import float64
 from .sonine import SonineModel, Tolerances, solve_rescaled
 
@@ -51,6 +52,7 @@ __all__ = [
     "model_a2",
     "fit_exponential",
     "loss",
+    "B_fits_of_sweep",
 ]
 
 
@@ -368,35 +370,9 @@ def fit_B(
     )
 
 
-@float64
-def decay_from_saved_run(path):
-    """(tau, per-realisation a2 (realisations, K), header) of the final stage of a saved DSMC run.
-
-    tau is (1.18) of the final drive: tau = zeta0 sqrt(T_s) t / 2 with the engine's T_s.
-    """
-    tau, a2, headers = decay_from_saved_runs([path])
-    return tau, a2, headers[0]
-
-
-@float64
-def decay_from_saved_runs(paths):
-    """`decay_from_saved_run` of several runs of one experiment (different seeds) pooled into one
-    ensemble: (tau, a2 (sum of realisations, K), headers). See `dsmc.io.load_runs_pooled`."""
-    from .dsmc.io import load_runs_pooled
-
-    headers, arrays, k = load_runs_pooled(paths)
-    header = headers[0]
-    T_s = header["stages"][k]["T_s"]
-    alpha, dim = header["settings"]["alpha"], header["settings"]["dim"]
-    tau = theory.tau_of_t(arrays[f"stage{k}_t"], T_s, alpha, dim)
-    if tau.ndim == 2:  # a grid in collisions per particle: each realisation's own times; fit at their mean
-        tau = tau.mean(axis=0)
-    a2 = np.asarray(arrays[f"stage{k}_a2"], float)  # (realisations, K), as dsmc.io writes it
-    if a2.ndim != 2 or a2.shape[1] != len(tau):
-        raise ValueError(
-            f"saved run {paths}: per-realisation a2 has shape {a2.shape}, expected (realisations, {len(tau)})"
-        )
-    return tau, a2, headers
+# Reading a saved DSMC run into a curve is the DSMC io module's job; these names stay here for old scripts.
+decay_from_saved_run = float64(_io.decay_from_saved_run)
+decay_from_saved_runs = float64(_io.decay_from_saved_runs)
 
 
 @float64
@@ -407,51 +383,74 @@ def fit_B_saved_run(path, *, a2_steady=None, a2_steady_err=None, **kw) -> BFit:
     `decay_from_saved_runs`). `a2_steady`: None (fit it), "calibration" (fix it to the steady a2
     that the run's calibration measured, with its error), or a number (with `a2_steady_err`, default 0).
     """
-    path = path if isinstance(path, (str, bytes)) or not hasattr(path, "__iter__") else list(path)
-    tau, a2, headers = decay_from_saved_runs(path)
-    header = headers[0]
-    st = header["settings"]
+    d = _io.kurtosis_decay(path)
     source = "fitted"
     if isinstance(a2_steady, str):
         if a2_steady != "calibration":
             raise ValueError(f"a2_steady must be None, 'calibration' or a number, got {a2_steady!r}")
         if a2_steady_err:
             raise ValueError("a2_steady_err is not used with a2_steady='calibration' (the calibration's own error is)")
-        if (header.get("result") or {}).get("output_grid") == "s":
+        if d.output_grid == "s":
             # an s output is the state right after a collision (event-sampled): its a2 is not the
             # time-averaged steady a2 of the calibration (an O(1/N) offset, docs/dsmc.md)
             raise ValueError(
                 "a2_steady='calibration' needs a run on a time grid: this run's outputs are in "
                 "collisions per particle (s), whose steady a2 sits O(1/N) off the calibration's"
             )
-        cal = header.get("calibration")
+        cal = d.calibration
         if not cal or cal.get("a2_steady") is None:
             raise ValueError(f"saved run {path} holds no calibration with a measured a2_s to fix a2_s to")
         a2_steady, a2_steady_err, source = float(cal["a2_steady"]), float(cal["a2_steady_err"]), "calibration"
     elif a2_steady is not None:
         a2_steady, a2_steady_err, source = float(a2_steady), float(a2_steady_err or 0.0), "given"
     f = fit_B(
-        tau,
-        per_realisation=a2,
-        alpha=st["alpha"],
-        dim=st["dim"],
+        d.tau,
+        per_realisation=d.a2,
+        alpha=d.alpha,
+        dim=d.dim,
         a2_steady=a2_steady,
         a2_steady_err=a2_steady_err or 0.0,
         **kw,
     )
-    paths = [str(p) for p in ([path] if isinstance(path, (str, bytes)) or not hasattr(path, "__iter__") else path)]
-    seeds = [h["settings"]["seed"] for h in headers]
     f.meta.update(
         {
-            "from": paths[0] if len(paths) == 1 else paths,
-            "alpha": st["alpha"],
-            "dim": st["dim"],
-            "particles": st["particles"],
-            "realisations": int(a2.shape[0]),
-            "seed": seeds[0] if len(seeds) == 1 else seeds,
-            "runs_pooled": len(paths),
+            "from": d.paths[0] if len(d.paths) == 1 else list(d.paths),
+            "alpha": d.alpha,
+            "dim": d.dim,
+            "particles": d.particles,
+            "realisations": int(d.a2.shape[0]),
+            "seed": d.seeds[0] if len(d.seeds) == 1 else list(d.seeds),
+            "runs_pooled": len(d.paths),
             "a2_steady_source": source,
-            "calibration": header.get("calibration"),
+            "calibration": d.calibration,
         }
     )
     return f
+
+
+@float64
+def B_fits_of_sweep(ds, window=None):
+    """Fit B to each DSMC point's mean a2 decay of a loaded sweep (`sweep.load_sweep`): [{alpha, B, B_err, point}].
+
+    Jacobian errors (points taken as independent); points that failed, or whose fit fails, are left out.
+    (Moved here from plots.py: plots draw, the fitter fits.)
+    """
+
+    out = []
+    for i in range(ds.sizes["point"]):
+        e = ds["a2_err"].values[i]
+        if str(ds["status"].values[i]) != "ok" or np.any(~np.isfinite(e)) or np.any(e <= 0):
+            continue
+        try:
+            f = fit_B(
+                ds["tau"].values,
+                ds["a2"].values[i],
+                e,
+                alpha=float(ds["alpha"][i]),
+                dim=int(ds.attrs.get("dim", 2)),
+                window=window,
+            )
+        except ValueError:
+            continue
+        out.append({"alpha": float(ds["alpha"][i]), "B": f.B, "B_err": f.B_err, "point": i})
+    return out

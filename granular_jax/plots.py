@@ -2,8 +2,6 @@
 
 from __future__ import annotations
 
-from .precision import float64
-
 __all__ = [
     "plot_hump",
     "save_hump_plot",
@@ -11,7 +9,6 @@ __all__ = [
     "plot_sweep_extrema",
     "plot_A2_map",
     "plot_B_vs_alpha",
-    "B_fits_of_sweep",
 ]
 
 
@@ -163,30 +160,3 @@ def plot_B_vs_alpha(fits, ax=None, dim=2):
     ax.set_ylabel("B")
     ax.legend()
     return fig
-
-
-@float64
-def B_fits_of_sweep(ds, window=None):
-    """Fit B to each DSMC point's mean a2 decay (Jacobian errors: points taken as independent)."""
-    import numpy as np
-
-    from .fit import fit_B
-
-    out = []
-    for i in range(ds.sizes["point"]):
-        e = ds["a2_err"].values[i]
-        if str(ds["status"].values[i]) != "ok" or np.any(~np.isfinite(e)) or np.any(e <= 0):
-            continue
-        try:
-            f = fit_B(
-                ds["tau"].values,
-                ds["a2"].values[i],
-                e,
-                alpha=float(ds["alpha"][i]),
-                dim=int(ds.attrs.get("dim", 2)),
-                window=window,
-            )
-        except ValueError:
-            continue
-        out.append({"alpha": float(ds["alpha"][i]), "B": f.B, "B_err": f.B_err, "point": i})
-    return out

@@ -25,6 +25,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from .result import to_json_value
+
 __all__ = [
     "Drive",
     "MatchTemperature",
@@ -288,7 +290,7 @@ class Programme:
                 }
                 for s in self.stages
             ],
-            "meta": {k: (None if isinstance(v, float) and not math.isfinite(v) else v) for k, v in self.meta.items()},
+            "meta": to_json_value(self.meta),
         }
 
 

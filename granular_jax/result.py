@@ -10,20 +10,31 @@ import numpy as np
 __all__ = ["KovacsResult", "to_json_value"]
 
 
-def to_json_value(x):
-    """Standard JSON: NaN and +-inf become null; arrays become lists."""
+def to_json_value(x, nonfinite: str = "null"):
+    """Standard JSON, the one encoder of every command and file: arrays become lists, numpy scalars Python ones.
+
+    `nonfinite`: "null" (every command's output: NaN, +-inf and an undefined value are null, R = inf included)
+    or "string" (sweep specs and point ids only: +-inf spelled "inf"/"-inf", NaN null, so that an R = inf
+    point keeps its own id, stable across versions: existing sweep folders resume).
+    """
+    if nonfinite not in ("null", "string"):
+        raise ValueError(f"nonfinite must be 'null' or 'string', got {nonfinite!r}")
     if isinstance(x, dict):
-        return {k: to_json_value(v) for k, v in x.items()}
+        return {k: to_json_value(v, nonfinite) for k, v in x.items()}
     if isinstance(x, (list, tuple)):
-        return [to_json_value(v) for v in x]
+        return [to_json_value(v, nonfinite) for v in x]
     if isinstance(x, np.ndarray) or hasattr(x, "__array__") and not isinstance(x, (str, bytes)):
         arr = np.asarray(x)
         if arr.ndim == 0:
-            return to_json_value(arr.item())
-        return [to_json_value(v) for v in arr.tolist()]
+            return to_json_value(arr.item(), nonfinite)
+        return [to_json_value(v, nonfinite) for v in arr.tolist()]
     if isinstance(x, (np.floating, float)):
         x = float(x)
-        return x if math.isfinite(x) else None
+        if math.isfinite(x):
+            return x
+        if nonfinite == "string" and math.isinf(x):
+            return "inf" if x > 0 else "-inf"
+        return None
     if isinstance(x, (np.integer,)):
         return int(x)
     if isinstance(x, np.bool_):

@@ -32,6 +32,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from .precision import float64
+from .result import to_json_value
 
 __all__ = ["SweepSpec", "run_sweep", "load_sweep", "evaluate_point", "SweepError", "point_id"]
 
@@ -112,13 +113,8 @@ class SweepSpec:
 
 
 def _json_safe(x):
-    if isinstance(x, dict):
-        return {k: _json_safe(v) for k, v in x.items()}
-    if isinstance(x, (list, tuple)):
-        return [_json_safe(v) for v in x]
-    if isinstance(x, float) and not math.isfinite(x):
-        return None if math.isnan(x) else ("inf" if x > 0 else "-inf")
-    return x
+    # the one encoder, with the sweep's spelling of inf (point ids hash it: kept for stable ids)
+    return to_json_value(x, nonfinite="string")
 
 
 def point_id(point: dict) -> str:

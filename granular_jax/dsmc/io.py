@@ -17,12 +17,25 @@ Layout (numpy `.npz`, readable with `numpy.load(path, allow_pickle=False)`):
 from __future__ import annotations
 
 import json
+from dataclasses import dataclass
 
 import numpy as np
 
+from .. import theory
 from ..result import to_json_value
 
-__all__ = ["save_run", "load_run", "load_runs_pooled", "experiment_key", "load_state", "FORMAT"]
+__all__ = [
+    "save_run",
+    "load_run",
+    "load_runs_pooled",
+    "experiment_key",
+    "load_state",
+    "FORMAT",
+    "KurtosisDecay",
+    "kurtosis_decay",
+    "decay_from_saved_run",
+    "decay_from_saved_runs",
+]
 
 FORMAT = "granular-jax-dsmc-run"
 
@@ -202,3 +215,66 @@ def load_state(path, runner=None):
             f"{(runner.R, runner.N, runner.dim)} (realisations, particles, dim)"
         )
     return v
+
+
+@dataclass(frozen=True)
+class KurtosisDecay:
+    """The final stage's a2 after t_w of one saved run, or of several pooled (`load_runs_pooled`): the curve
+    the fitter (`granular_jax.fit.fit_B`) takes, with what a fit needs to know about where it came from.
+
+    `tau` (K,): (1.18) of the final drive, tau = zeta0 sqrt(T_s) t / 2 with the engine's T_s (for a grid in
+    collisions per particle, each realisation's own times averaged); `a2` (realisations, K): the
+    per-realisation estimator; `output_grid`: "tau" or "s"; `calibration`: the runs' calibration record
+    (c, a2_steady, a2_steady_err, ...) or None; `paths`, `seeds`: the runs pooled, in order.
+    """
+
+    tau: np.ndarray
+    a2: np.ndarray
+    alpha: float
+    dim: int
+    particles: int
+    output_grid: str | None
+    calibration: dict | None
+    paths: tuple
+    seeds: tuple
+    headers: tuple
+
+
+def kurtosis_decay(paths) -> KurtosisDecay:
+    """The `KurtosisDecay` of saved run(s): a path, or a list of runs of one experiment (pooled)."""
+    paths = [paths] if isinstance(paths, (str, bytes)) or not hasattr(paths, "__iter__") else list(paths)
+    headers, arrays, k = load_runs_pooled(paths)
+    header = headers[0]
+    st = header["settings"]
+    tau = np.asarray(theory.tau_of_t(arrays[f"stage{k}_t"], header["stages"][k]["T_s"], st["alpha"], st["dim"]))
+    if tau.ndim == 2:  # a grid in collisions per particle: each realisation's own times; fit at their mean
+        tau = tau.mean(axis=0)
+    a2 = np.asarray(arrays[f"stage{k}_a2"], float)  # (realisations, K), as save_run writes it
+    if a2.ndim != 2 or a2.shape[1] != len(tau):
+        raise ValueError(
+            f"saved run {paths}: per-realisation a2 has shape {a2.shape}, expected (realisations, {len(tau)})"
+        )
+    return KurtosisDecay(
+        tau=tau,
+        a2=a2,
+        alpha=st["alpha"],
+        dim=st["dim"],
+        particles=st["particles"],
+        output_grid=(header.get("result") or {}).get("output_grid"),
+        calibration=header.get("calibration"),
+        paths=tuple(str(p) for p in paths),
+        seeds=tuple(h["settings"]["seed"] for h in headers),
+        headers=tuple(headers),
+    )
+
+
+def decay_from_saved_runs(paths):
+    """(tau, per-realisation a2 (sum of realisations, K), headers) of pooled saved runs: `kurtosis_decay`."""
+    d = kurtosis_decay(paths)
+    return d.tau, d.a2, list(d.headers)
+
+
+def decay_from_saved_run(path):
+    """(tau, per-realisation a2 (realisations, K), header) of the final stage of one saved run."""
+    tau, a2, headers = decay_from_saved_runs([path])
+    return tau, a2, headers[0]
