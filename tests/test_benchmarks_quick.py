@@ -43,6 +43,7 @@ def _table(text, first_header):
     return header, rows
 
 
+@pytest.mark.slow  # ~20 s: the default suite's 10-minute budget (the matrix itself is benchmarks/)
 def test_matrix_quick(tmp_path):
     sys.path.insert(0, str(BENCH))
     try:
@@ -97,6 +98,7 @@ def test_frontier_quick(tmp_path):
         assert (tmp_path / f"frontier_{name}.png").stat().st_size > 0
 
 
+@pytest.mark.slow  # ~15 s of subprocesses: the default suite's 10-minute budget
 def test_pinned_processes_quick():
     """Both configurations run, report positive rates, and the pinned one ran one process per core."""
     import os

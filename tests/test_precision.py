@@ -13,58 +13,55 @@ import sys
 import numpy as np
 import pytest
 
-
-def _py(code):
-    p = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=300)
-    assert p.returncode == 0, p.stderr[-3000:]
-    return p.stdout.strip().splitlines()[-1]
-
-
-def test_import_leaves_x64_off_and_user_float32_code_unchanged():
-    out = _py(
-        "import jax, jax.numpy as jnp, granular_jax, granular_jax.dsmc, granular_jax.dsmc.run, granular_jax.fit;"
-        "import granular_jax.figures, granular_jax.sweep, granular_jax.cli;"
-        "print(jax.config.jax_enable_x64, jnp.ones(3).dtype, jnp.asarray(0.1).dtype)"
-    )
-    assert out == "False float32 float32"
-
-
-def test_theory_and_sonine_give_float64_without_a_global_switch():
-    """The first-Sonine a2_s of (1.10) in float64 (against its exact value from numpy), and the Sonine ODE
-    (1.17) integrated in float64 (a float32 solve would agree to ~1e-7 only); x64 is still off afterwards."""
-    code = r"""
-import json, jax, numpy as np
+# One fresh process for the three checks (a user's process: nothing switched before the import).
+_CHILD = r"""
+import json, jax, jax.numpy as jnp, numpy as np
+import granular_jax, granular_jax.dsmc, granular_jax.dsmc.run, granular_jax.fit
+import granular_jax.figures, granular_jax.sweep, granular_jax.cli
+out = {"import": [bool(jax.config.jax_enable_x64), str(jnp.ones(3).dtype), str(jnp.asarray(0.1).dtype)]}
 from granular_jax import theory, sonine
 a = 0.3; d = 2
 x = theory.a2_steady(a, d)
 # (1.10) written out in numpy float64
 ref = 16 * (1 - a) * (1 - 2 * a * a) / (73 + 56 * d - 24 * d * a - 105 * a + 30 * (1 - a) * a * a)
 m = sonine.SonineModel.from_alpha(a, d)
-ts = np.linspace(0.0, 2.0, 5)
-sol = sonine.solve_rescaled(m, np.array([1.5, 0.0]), ts)
-print(json.dumps(dict(x64_after=bool(jax.config.jax_enable_x64), dtype=str(np.asarray(x).dtype), x=float(x), ref=ref,
-    sol_dtype=str(np.asarray(sol).dtype), model_dtype=str(np.asarray(m.zeta0).dtype), kind=type(x).__name__)))
+sol = sonine.solve_rescaled(m, np.array([1.5, 0.0]), np.linspace(0.0, 2.0, 5))
+out["sonine"] = dict(x64_after=bool(jax.config.jax_enable_x64), dtype=str(np.asarray(x).dtype), x=float(x), ref=ref,
+    sol_dtype=str(np.asarray(sol).dtype), model_dtype=str(np.asarray(m.zeta0).dtype), kind=type(x).__name__)
+from granular_jax.dsmc.run import steady
+from granular_jax.dsmc.runner import Runner
+st = steady(alpha=0.5, dim=2, particles=32, realisations=4, tau=0.5, relax_tau=0.5, dtype="float64")
+R = Runner(alpha=0.5, dim=2, particles=16, realisations=2, dtype="float64")
+R.init_velocities()
+out["dsmc"] = dict(x64=bool(jax.config.jax_enable_x64), state=str(R.state.vs.dtype),
+    v=str(np.asarray(R.velocities()).dtype), a2=type(st["a2"]).__name__)
+print(json.dumps(out))
 """
-    r = json.loads(_py(code))
+
+
+@pytest.fixture(scope="module")
+def child():
+    p = subprocess.run([sys.executable, "-c", _CHILD], capture_output=True, text=True, timeout=300)
+    assert p.returncode == 0, p.stderr[-3000:]
+    return json.loads(p.stdout.strip().splitlines()[-1])
+
+
+def test_import_leaves_x64_off_and_user_float32_code_unchanged(child):
+    assert child["import"] == [False, "float32", "float32"]
+
+
+def test_theory_and_sonine_give_float64_without_a_global_switch(child):
+    """The first-Sonine a2_s of (1.10) in float64 (against its value written out in numpy), and the Sonine
+    ODE (1.17) integrated in float64 (a float32 solve would agree to ~1e-7 only); x64 is still off after."""
+    r = child["sonine"]
     assert r["x64_after"] is False
     assert r["dtype"] == "float64" and r["kind"] == "ndarray"
     assert r["x"] == pytest.approx(r["ref"], rel=1e-14)
     assert r["sol_dtype"] == "float64" and r["model_dtype"] == "float64"
 
 
-def test_float64_dsmc_runs_in_float64_without_a_global_switch():
-    code = r"""
-import json, jax, numpy as np
-from granular_jax.dsmc.run import steady
-r = steady(alpha=0.5, dim=2, particles=32, realisations=4, tau=0.5, relax_tau=0.5, dtype="float64")
-from granular_jax.dsmc.runner import Runner
-R = Runner(alpha=0.5, dim=2, particles=16, realisations=2, dtype="float64")
-R.init_velocities()
-out = dict(x64=bool(jax.config.jax_enable_x64), state=str(R.state.vs.dtype), v=str(np.asarray(R.velocities()).dtype))
-print(json.dumps(out))
-"""
-    r = json.loads(_py(code))
-    assert r == {"x64": False, "state": "float64", "v": "float64"}
+def test_float64_dsmc_runs_in_float64_without_a_global_switch(child):
+    assert child["dsmc"] == {"x64": False, "state": "float64", "v": "float64", "a2": "float"}
 
 
 def test_float64_rules():
