@@ -28,7 +28,7 @@ m = sonine.SonineModel.from_alpha(a, d)
 sol = sonine.solve_rescaled(m, np.array([1.5, 0.0]), np.linspace(0.0, 2.0, 5))
 out["sonine"] = dict(x64_after=bool(jax.config.jax_enable_x64), dtype=str(np.asarray(x).dtype), x=float(x), ref=ref,
     sol_dtype=str(np.asarray(sol).dtype), model_dtype=str(np.asarray(m.zeta0).dtype), kind=type(x).__name__)
-from granular_jax.dsmc.run import steady
+from granular_jax.dsmc.measure import steady
 from granular_jax.dsmc.runner import Runner
 st = steady(alpha=0.5, dim=2, particles=32, realisations=4, tau=0.5, relax_tau=0.5, dtype="float64")
 R = Runner(alpha=0.5, dim=2, particles=16, realisations=2, dtype="float64")

@@ -11,13 +11,13 @@ from .collisions import collide as collide
 from .collisions import energy_loss as energy_loss
 from .io import load_run as load_run
 from .io import save_run as save_run
+from .measure import cool as cool
+from .measure import steady as steady
 from .observables import a2_bias as a2_bias
 from .observables import bias_corrected_a2 as bias_corrected_a2
 from .observables import speed_distribution as speed_distribution
-from .run import cool as cool
 from .run import execute as execute
 from .run import run_programme as run_programme
-from .run import steady as steady
 from .runner import Runner as Runner
 from .state import Config as Config
 from .state import Ensemble as Ensemble

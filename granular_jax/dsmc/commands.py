@@ -13,7 +13,8 @@ from __future__ import annotations
 import argparse
 
 from ..result import to_json_value
-from .run import cool, run_programme, steady
+from .measure import cool, steady
+from .run import run_programme
 
 __all__ = ["add_dsmc_options", "register", "kovacs_from_args"]
 
