@@ -94,7 +94,7 @@ def main(argv=None):
         collisions=a.collisions,
         relax_collisions=a.relax,
     )
-    j["total_wall_s"] = time.perf_counter() - t0
+    j = {**j, "total_wall_s": time.perf_counter() - t0}  # results are immutable: a dict with it added
 
     def peer(loop):
         t0 = time.perf_counter()

@@ -133,7 +133,7 @@ def _bench_counts(collisions, relax, dtau):
 
     Ts = float(theory.steady_temperature(1.0, ALPHA, DIM))
     nu = beta1(DIM) * 2 * math.sqrt(Ts) * math.gamma((DIM + 1) / 2) / math.gamma(DIM / 2)
-    dt_out = dtau * 2.0 / (float(theory.zeta0(ALPHA, DIM)) * math.sqrt(Ts))
+    dt_out = dtau * float(theory.t_of_tau(1.0, Ts, ALPHA, DIM))
     k = 0
     while (k + 1) * dt_out <= relax / nu * (1 + 1e-12):
         k += 1
@@ -194,7 +194,7 @@ class Points:
             relax_collisions=s["relax"],
             dtau=s["dtau"],
         )
-        b["load"] = load
+        b = {**b, "load": load}  # results are immutable: a dict with the load added
         self.runs.setdefault(key, []).append(b)
         print(
             f"  N={s['particles']} R={s['realisations']} {s['dtype']} {s['scheme']} M={s['collisions']:g} "
@@ -816,7 +816,7 @@ def _n_outputs(r):
 
     Ts = float(theory.steady_temperature(1.0, ALPHA, DIM))
     nu = beta1(DIM) * 2 * math.sqrt(Ts) * math.gamma((DIM + 1) / 2) / math.gamma(DIM / 2)
-    t_of_tau = 2.0 / (float(theory.zeta0(ALPHA, DIM)) * math.sqrt(Ts))
+    t_of_tau = float(theory.t_of_tau(1.0, Ts, ALPHA, DIM))
     return max(1, int(math.ceil(r["collisions"] / nu / (r["dtau"] * t_of_tau))))
 
 

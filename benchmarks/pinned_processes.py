@@ -42,7 +42,7 @@ def _child(a):
     print("ready", flush=True)
     sys.stdin.readline()
     r = bench(**kw, collisions=a.collisions, relax_collisions=a.relax)
-    r["devices_in_process"] = len(jax.devices())
+    r = {**r, "devices_in_process": len(jax.devices())}  # results are immutable: a dict with it added
     print(
         json.dumps(
             {

@@ -41,6 +41,8 @@ __all__ = [
     "SavedState",
     "Programme",
     "kovacs_programme",
+    "default_temperature_ratio",
+    "default_temperature_change",
     "ProgrammeError",
     "check_alpha",
     "check_dim",
@@ -382,6 +384,34 @@ def kovacs_programme(
         window = Stage(Drive(T_s=R), TemperatureCrossing(T=F), action=RescaleTo(T=F), name="window")
     final = _final_stage(MatchTemperature(target=F), tau_max, s_max, outputs)
     return Programme(initial, (window, final), meta)
+
+
+def default_temperature_ratio(protocol: str) -> float:
+    """R = T_s(xi1) / T_s(xi0) of a Kovacs programme when none is given: the protocol's limit,
+    0 (the window cools freely) for "cooling" and inf (the window is one Gaussian kick) for "heating"."""
+    if protocol not in ("cooling", "heating"):
+        raise ProgrammeError(f"protocol must be 'cooling' or 'heating', got {protocol!r}")
+    return 0.0 if protocol == "cooling" else math.inf
+
+
+def default_temperature_change(protocol: str, temperature_ratio: float | None = None) -> float | None:
+    """F = T(t_w) / T_s(xi0) of a Kovacs window when neither F nor tau_w is given.
+
+    0.01 at R = 0 (free cooling down to 1% of the initial temperature), 2 at R = inf (a kick doubling it),
+    sqrt(R) otherwise (half way between the two drives' temperatures on a log scale), so the default
+    never contradicts the R given. `temperature_ratio=None` takes the protocol's default R
+    (`default_temperature_ratio`). None for an R that is no temperature ratio (negative, NaN): then
+    `kovacs_programme` names the bad R.
+    """
+    R_default = default_temperature_ratio(protocol)  # also checks the protocol
+    R = R_default if temperature_ratio is None else temperature_ratio
+    if R == 0:
+        return 0.01
+    if math.isinf(R) and R > 0:
+        return 2.0
+    if R > 0:
+        return math.sqrt(R)
+    return None
 
 
 def _final_stage(drive, tau_max, s_max, outputs):

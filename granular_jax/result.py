@@ -16,6 +16,7 @@ def to_json_value(x, nonfinite: str = "null"):
     `nonfinite`: "null" (every command's output: NaN, +-inf and an undefined value are null, R = inf included)
     or "string" (sweep specs and point ids only: +-inf spelled "inf"/"-inf", NaN null, so that an R = inf
     point keeps its own id, stable across versions: existing sweep folders resume).
+    An object with a `to_json()` method (the result types) is encoded as what that returns.
     """
     if nonfinite not in ("null", "string"):
         raise ValueError(f"nonfinite must be 'null' or 'string', got {nonfinite!r}")
@@ -28,6 +29,8 @@ def to_json_value(x, nonfinite: str = "null"):
         if arr.ndim == 0:
             return to_json_value(arr.item(), nonfinite)
         return [to_json_value(v, nonfinite) for v in arr.tolist()]
+    if callable(getattr(x, "to_json", None)):  # a result type (measurements.py): its own JSON form
+        return to_json_value(x.to_json(), nonfinite)
     if isinstance(x, (np.floating, float)):
         x = float(x)
         if math.isfinite(x):

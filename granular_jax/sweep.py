@@ -32,6 +32,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from .precision import float64
+from .programme import default_temperature_change, default_temperature_ratio
 from .result import to_json_value
 
 __all__ = ["SweepSpec", "run_sweep", "load_sweep", "evaluate_point", "SweepError", "point_id"]
@@ -49,9 +50,9 @@ class SweepSpec:
     engine: str
     alphas: tuple[float, ...]
     protocol: str = "cooling"
-    temperature_ratios: tuple[float, ...] = (0.0,)
+    temperature_ratios: tuple[float, ...] = (default_temperature_ratio("cooling"),)
     tau_ws: tuple[float, ...] | None = None
-    temperature_changes: tuple[float, ...] | None = (0.01,)
+    temperature_changes: tuple[float, ...] | None = (default_temperature_change("cooling"),)
     particles: tuple[int, ...] = (0,)
     realisations: tuple[int, ...] = (0,)
     dim: int = 2

@@ -18,6 +18,7 @@ __all__ = [
     "ALPHA_C",
     "zeta0",
     "tau_of_t",
+    "t_of_tau",
     "a2_steady",
     "a2_hcs",
     "steady_temperature",
@@ -69,6 +70,14 @@ def tau_of_t(t, T_s, alpha, dim: int = 2):
     import numpy as np
 
     return np.asarray(t) * float(zeta0(alpha, dim)) * np.sqrt(T_s) / 2
+
+
+@float64
+def t_of_tau(tau, T_s, alpha, dim: int = 2):
+    """Physical time of a rescaled time (1.18), the inverse of `tau_of_t`: t = 2 tau / (zeta_0 sqrt(T_s))."""
+    import numpy as np
+
+    return np.asarray(tau) * 2.0 / (float(zeta0(alpha, dim)) * np.sqrt(T_s))
 
 
 def _one_minus_2a2(a):

@@ -1,4 +1,4 @@
-"""`granular-jax bench` (granular_jax.dsmc.bench) at a tiny size: keys and positivity, never a timing."""
+"""`granular-jax bench` (cli/dsmc.py over granular_jax.dsmc.bench) at a tiny size: keys and positivity, no timing."""
 
 import argparse
 import json
@@ -6,6 +6,7 @@ import json
 import jax
 import pytest
 
+from granular_jax.cli import dsmc as bench_cli
 from granular_jax.dsmc import bench as bench_mod
 
 KEYS = ("candidates_per_s", "collisions_per_s", "seconds", "compile_seconds", "peak_memory_bytes")
@@ -13,7 +14,7 @@ KEYS = ("candidates_per_s", "collisions_per_s", "seconds", "compile_seconds", "p
 
 def _parser():
     p = argparse.ArgumentParser()
-    bench_mod.register(p.add_subparsers(dest="command"))
+    bench_cli.register(p.add_subparsers(dest="command"))
     return p
 
 
@@ -43,7 +44,7 @@ def test_bench_command_keys_and_positivity(capsys):
         assert k in d and d[k] > 0, k
     assert d["collisions"] > 0 and d["candidates"] >= d["collisions"]
     assert d["particles"] == 16 and d["realisations"] == 4 and d["dtype"] == "float32"
-    assert bench_mod._text(d)[0].startswith("DSMC heated steady state")
+    assert bench_cli._bench_text(d)[0].startswith("DSMC heated steady state")
 
 
 @pytest.mark.skipif(len(jax.devices()) < 2, reason="needs two (forced host) devices")

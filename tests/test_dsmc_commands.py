@@ -1,4 +1,4 @@
-"""Command-line glue of the DSMC engine: options, subcommands, bad input."""
+"""The DSMC engine's commands (granular_jax.cli.dsmc): options, subcommands, bad input."""
 
 import argparse
 import json
@@ -7,7 +7,9 @@ import math
 import pytest
 
 from granular_jax import kovacs_programme
-from granular_jax.dsmc import commands, io
+from granular_jax.cli import dsmc as commands
+from granular_jax.cli.options import add_dsmc_options
+from granular_jax.dsmc import io
 
 
 def _parser():
@@ -58,7 +60,7 @@ def test_kovacs_from_args_honours_out(tmp_path, monkeypatch):
     p = argparse.ArgumentParser()
     p.add_argument("--alpha", type=float)
     p.add_argument("--dim", type=int, default=2)
-    commands.add_dsmc_options(p)
+    add_dsmc_options(p)
     f = tmp_path / "k.npz"
     a = p.parse_args(
         f"--alpha 0.3 --particles 16 --realisations 3 --calibration-realisations 4 "

@@ -189,3 +189,16 @@ def test_programme_trajectory_crossing_window(run):
     k = np.searchsorted(tr["t"], t_w, side="right") - 1
     assert abs(tr["T"][k] / 0.5 - 1) < 1e-6 and abs(tr["a2"][k] / res.meta["a2_ini"] - 1) < 1e-6
     assert tr["xi"][1 + 1] == 0.0  # free cooling inside the window
+
+
+def test_figures_package_exports_and_phase_diagram_physics():
+    """Every name of the figures API resolves from the package; the sign grid and its bisection live in
+    `phase_diagram` (figures re-exports `hump_sign_grid`), and a column without a sign flip gives NaN."""
+    import granular_jax.figures as F
+    from granular_jax import phase_diagram
+
+    assert len(F.__all__) == 21 and all(callable(getattr(F, name)) for name in F.__all__)
+    assert F.hump_sign_grid is phase_diagram.hump_sign_grid
+    assert all(getattr(getattr(phase_diagram, n), "__float64__", False) for n in phase_diagram.__all__)
+    sign = np.array([[1.0, -1.0], [1.0, -1.0]])  # no flip along alpha in either column: no solve is run
+    assert np.all(np.isnan(phase_diagram.sign_flip_alpha([0.1, 0.2], [0.5, 2.0], sign)))

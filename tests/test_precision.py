@@ -101,10 +101,11 @@ def test_the_public_api_wears_float64():
     an explicit list of those that compute nothing in JAX (or are kernels, traced inside an entry point)."""
     import inspect
 
-    from granular_jax import figures, fit, kovacs, sonine, sweep, theory
+    from granular_jax import figures, fit, interpreter, kovacs, sonine, sweep, theory
     from granular_jax.dsmc import calibration, run
     from granular_jax.dsmc.bench import bench
     from granular_jax.dsmc.runner import Runner
+    from granular_jax.sonine_engine import SonineEngine
 
     no_jax = {  # numpy/Python only, classes, constants, or kernels
         "theory": {"ALPHA_C"},
@@ -115,9 +116,10 @@ def test_the_public_api_wears_float64():
         "calibration": {"CALIBRATION_SEED", "DEFAULTS", "realisations_for_run"},
         "run": set(),
         "figures": set(),
+        "interpreter": {"settle_drive", "span_of"},  # host arithmetic on floats
     }
     missing = []
-    for mod in (theory, sonine, kovacs, fit, sweep, figures, calibration, run):
+    for mod in (theory, sonine, kovacs, fit, sweep, figures, calibration, run, interpreter):
         name = mod.__name__.rsplit(".", 1)[-1]
         for attr in mod.__all__:
             obj = getattr(mod, attr)
@@ -127,6 +129,7 @@ def test_the_public_api_wears_float64():
                 missing.append(f"{mod.__name__}.{attr}")
     assert getattr(sonine.SonineModel.from_alpha, "__float64__", False)
     assert getattr(bench, "__float64__", False)
+    assert getattr(SonineEngine.__init__, "__float64__", False)  # its methods run inside run_stages' scope
     for attr, fn in inspect.getmembers(Runner, inspect.isfunction):
         if not attr.startswith("_") or attr == "__init__":
             if not getattr(fn, "__float64__", False):

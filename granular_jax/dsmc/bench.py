@@ -1,4 +1,4 @@
-"""Throughput of the DSMC engine in the heated steady state (issue 5): `granular-jax bench`.
+"""Throughput of the DSMC engine in the heated steady state (issue 5), behind `granular-jax bench` (cli/dsmc.py).
 
 `bench(...)` runs the engine exactly as `steady` does (Maxwellian at T_s(1.11), xi = 1, lazy noise by
 default, a synchronisation and output every `dtau` of the rescaled time (1.18)), and times it after
@@ -33,13 +33,13 @@ import jax
 import numpy as np
 
 from .. import theory
+from ..measurements import BenchResult
 from ..precision import float64
-from ..result import to_json_value
 from .collisions import beta1
 from .runner import Runner
 from .validate import check_settings
 
-__all__ = ["bench", "register"]
+__all__ = ["bench"]
 
 
 def _peak_memory(devices):
@@ -78,14 +78,14 @@ def bench(
     devices=None,
     group_size=None,
     candidates_per_step=None,
-) -> dict:
+) -> BenchResult:
     """Candidates and accepted collisions per wall-clock second of the engine in the heated steady state.
 
     `collisions`, `relax_collisions`: timed and warm-up lengths in collisions per particle (at the
     theoretical collision frequency of T_s); `dtau`: output interval in tau (1.18), as `steady`.
     `devices`, `group_size`, `candidates_per_step`: passed to `Runner` (None: every local device, groups
     sized to the cache, K from N).
-    Returns a dict (see the module docstring).
+    Returns a `BenchResult` (fields: the module docstring and the type's).
     """
     alpha = check_settings(
         alpha=alpha, dim=dim, particles=particles, realisations=realisations, dtype=dtype, scheme=scheme
@@ -100,7 +100,7 @@ def bench(
     Ts = float(theory.steady_temperature(1.0, alpha, dim))
     # collision frequency beta1 <|g|> of a Maxwellian at T_s (<|g|> = 2 sqrt(T) Gamma((d+1)/2) / Gamma(d/2))
     nu = beta1(dim) * 2 * math.sqrt(Ts) * math.gamma((dim + 1) / 2) / math.gamma(dim / 2)
-    t_of_tau = 2.0 / (float(theory.zeta0(alpha, dim)) * math.sqrt(Ts))
+    t_of_tau = float(theory.t_of_tau(1.0, Ts, alpha, dim))  # t per unit tau, (1.18)
     dt_out = dtau * t_of_tau
 
     t_build = time.perf_counter()
@@ -161,119 +161,43 @@ def bench(
     err = (lambda x: float(np.std(x, ddof=1) / math.sqrt(R))) if R > 1 else (lambda x: None)
     peak, peak_kind = _peak_memory(r.devices)
     state_bytes = int(sum(np.asarray(x).nbytes for x in jax.tree_util.tree_leaves(r.state)))
-    return {
-        "candidates_per_s": cand / seconds,
-        "collisions_per_s": acc / seconds,
-        "seconds": seconds,
-        "sync_seconds": sync_seconds,  # flush, centring, moments, renormalisation at the outputs
-        "sync_share": sync_seconds / seconds if seconds > 0 else None,
-        "compile_seconds": compile_seconds,
-        "peak_memory_bytes": peak,
-        "peak_memory_kind": peak_kind,
-        "state_bytes": state_bytes,
-        "cpu_seconds": cpu_seconds,
-        "candidates_per_cpu_s": cand / cpu_seconds if cpu_seconds > 0 else None,
-        "collisions_per_cpu_s": acc / cpu_seconds if cpu_seconds > 0 else None,
-        "candidates": cand,
-        "collisions": acc,
-        "acceptance": acc / cand if cand else None,
-        "collisions_per_particle": 2.0 * acc / (particles * R),
-        "setup_seconds": setup_seconds,
-        "a2": float(a2r.mean()),
-        "a2_err": err(a2r),
-        "T_over_Ts_theory": float(Tr.mean() / Ts),
-        "T_err": None if R < 2 else err(Tr) / Ts,
-        "majorant_violations": r.majorant_violations(),
-        "alpha": alpha,
-        "dim": dim,
-        "particles": particles,
-        "realisations": R,
-        "dtype": dtype,
-        "seed": seed,
-        "scheme": scheme,
-        "timed_collisions_per_particle": collisions,
-        "relax_collisions_per_particle": relax_collisions,
-        "dtau": dtau,
-        "outputs": n_out,
-        "devices": [str(d) for d in r.devices],
-        "group_size": r.group_size,
-        "groups_per_device": r.groups,
-        "candidates_per_step": r.block,
-        "backend": jax.default_backend(),
-    }
-
-
-def _text(d):
-    return [
-        f"DSMC heated steady state, alpha={d['alpha']}, d={d['dim']}, N={d['particles']}, "
-        f"realisations={d['realisations']}, {d['dtype']}, {d['scheme']} noise, {d['backend']}",
-        f"  candidates/s        {d['candidates_per_s']:.3e}",
-        f"  collisions/s        {d['collisions_per_s']:.3e}   (acceptance {d['acceptance']:.3f})",
-        f"  timed wall          {d['seconds']:.3f} s   (CPU {d['cpu_seconds']:.3f} s; "
-        f"synchronisations {100 * d['sync_share']:.1f}% of it)",
-        f"  compile             {d['compile_seconds']:.3f} s",
-        f"  devices             {len(d['devices'])} ({', '.join(d['devices'])}), groups of {d['group_size']} "
-        f"realisations ({d['groups_per_device']} per device), K = {d['candidates_per_step']} candidates per step",
-        f"  peak memory         {(d['peak_memory_bytes'] or 0) / 2**20:.1f} MiB ({d['peak_memory_kind']}); "
-        f"state {d['state_bytes'] / 2**20:.1f} MiB",
-    ]
-
-
-def _run(args):
-    ndev = args.devices
-    if ndev is not None and (ndev < 1 or ndev > len(jax.devices())):
-        raise ValueError(f"--devices must be between 1 and {len(jax.devices())}, got {ndev}")
-    devices = None if ndev is None else jax.devices()[:ndev]
-    d = bench(
-        alpha=args.alpha,
-        dim=args.dim,
-        particles=args.particles,
-        realisations=args.realisations,
-        dtype=args.dtype,
-        seed=args.seed,
-        scheme=args.scheme,
-        collisions=args.collisions,
-        relax_collisions=args.relax_collisions,
-        devices=devices,
-        group_size=args.group_size,
-        candidates_per_step=args.candidates_per_step,
+    return BenchResult(
+        candidates_per_s=cand / seconds,
+        collisions_per_s=acc / seconds,
+        seconds=seconds,
+        sync_seconds=sync_seconds,  # flush, centring, moments, renormalisation at the outputs
+        sync_share=sync_seconds / seconds if seconds > 0 else None,
+        compile_seconds=compile_seconds,
+        peak_memory_bytes=peak,
+        peak_memory_kind=peak_kind,
+        state_bytes=state_bytes,
+        cpu_seconds=cpu_seconds,
+        candidates_per_cpu_s=cand / cpu_seconds if cpu_seconds > 0 else None,
+        collisions_per_cpu_s=acc / cpu_seconds if cpu_seconds > 0 else None,
+        candidates=cand,
+        collisions=acc,
+        acceptance=acc / cand if cand else None,
+        collisions_per_particle=2.0 * acc / (particles * R),
+        setup_seconds=setup_seconds,
+        a2=float(a2r.mean()),
+        a2_err=err(a2r),
+        T_over_Ts_theory=float(Tr.mean() / Ts),
+        T_err=None if R < 2 else err(Tr) / Ts,
+        majorant_violations=r.majorant_violations(),
+        alpha=alpha,
+        dim=dim,
+        particles=particles,
+        realisations=R,
+        dtype=dtype,
+        seed=seed,
+        scheme=scheme,
+        timed_collisions_per_particle=collisions,
+        relax_collisions_per_particle=relax_collisions,
+        dtau=dtau,
+        outputs=n_out,
+        devices=[str(d) for d in r.devices],
+        group_size=r.group_size,
+        groups_per_device=r.groups,
+        candidates_per_step=r.block,
+        backend=jax.default_backend(),
     )
-    return to_json_value(d)
-
-
-def register(subparsers):
-    """Add `bench` to an argparse subparsers object (sets `func(args) -> dict`)."""
-    p = subparsers.add_parser("bench", help="DSMC throughput in the heated steady state (after compilation)")
-    p.add_argument("--alpha", type=float, required=True, help="restitution coefficient in [0, 1)")
-    p.add_argument("--dim", type=int, default=2, help="2 or 3 (default 2)")
-    p.add_argument("--particles", type=int, default=1024, help="particles per realisation (default 1024)")
-    p.add_argument("--realisations", type=int, default=1000, help="realisations (default 1000)")
-    p.add_argument("--dtype", choices=("float32", "float64"), default="float32", help="default float32")
-    p.add_argument("--seed", type=int, default=0, help="random seed (default 0)")
-    p.add_argument("--scheme", choices=("lazy", "kicks"), default="lazy", help="noise scheme (default lazy)")
-    p.add_argument("--collisions", type=float, default=4.0, help="timed collisions per particle (default 4)")
-    p.add_argument(
-        "--relax-collisions", type=float, default=4.0, help="warm-up collisions per particle before timing (default 4)"
-    )
-    p.add_argument(
-        "--devices",
-        type=int,
-        default=None,
-        help="shard the realisations over the first D devices (default: all of them; on a CPU one per core)",
-    )
-    p.add_argument(
-        "--group-size",
-        type=int,
-        default=None,
-        help="realisations stepped together on one device (default: sized to the L2 cache on a CPU)",
-    )
-    p.add_argument(
-        "--candidates-per-step",
-        type=int,
-        default=None,
-        metavar="K",
-        help="candidates per realisation per loop iteration (default from N)",
-    )
-    p.add_argument("--json", action="store_true", help="print JSON")
-    p.set_defaults(func=_run, text=_text)
-    return subparsers

@@ -23,6 +23,7 @@ from pathlib import Path
 import numpy as np
 
 from .. import theory
+from ..measurements import Calibration
 from ..precision import float64
 from .runner import Runner
 
@@ -95,7 +96,7 @@ def steady_series(
         kick_every=kick_every,
     )
     Ts_th = float(theory.steady_temperature(1.0, float(alpha), dim))
-    t_of_tau = 2.0 / (float(theory.zeta0(float(alpha), dim)) * np.sqrt(Ts_th))
+    t_of_tau = float(theory.t_of_tau(1.0, Ts_th, float(alpha), dim))  # t per unit tau, (1.18)
     r.init_velocities("maxwellian", T=Ts_th)
     r.set_drive(1.0)
     r.start_stage()
@@ -168,12 +169,12 @@ def calibrate(
     progress=None,
     kick_every=None,
     at_least=False,
-):
+) -> Calibration:
     """Measure c (T_s = c xi^(4/3)) and a2_s for these settings; cached per settings.
 
     `at_least`: a cached calibration of the same settings with more realisations serves too (the run
-    only needs its error to be small enough). Returns {"c", "c_err", "a2_steady", "a2_steady_err",
-    "settings"}.
+    only needs its error to be small enough). Returns a `Calibration` (c, c_err, a2_steady, a2_steady_err,
+    settings); the caches hold its JSON form.
     """
     alpha = float(alpha)
     if alpha >= 1:
@@ -196,18 +197,19 @@ def calibrate(
         settings["kick_every"] = int(kick_every)
     key = _key(**settings)
     if cache and key in _MEMORY:
-        return dict(_MEMORY[key])
+        return Calibration.from_mapping(_MEMORY[key])
     if cache and at_least and (hit := _larger_cached(settings, _MEMORY)) is not None:
-        return dict(hit)
+        return Calibration.from_mapping(hit)
     f = _cache_file() if cache else None
     if f is not None and f.exists():
         try:
             disk = json.loads(f.read_text())
             if key in disk:
+                cal = Calibration.from_mapping(disk[key])  # ValueError if damaged: measured again below
                 _MEMORY[key] = disk[key]
-                return dict(disk[key])
+                return cal
             if at_least and (hit := _larger_cached(settings, disk)) is not None:
-                return dict(hit)
+                return Calibration.from_mapping(hit)
         except (OSError, ValueError):
             pass
     T, a2, Ts_th, run = steady_series(
@@ -245,4 +247,4 @@ def calibrate(
             f.write_text(json.dumps(disk, indent=1))
         except (OSError, ValueError):
             pass
-    return dict(out)
+    return Calibration.from_mapping(out)

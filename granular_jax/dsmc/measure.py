@@ -13,6 +13,7 @@ import time
 import numpy as np
 
 from .. import theory
+from ..measurements import CoolingResult, SteadyResult
 from ..precision import float64
 from . import observables as obs
 from .calibration import progress_bar
@@ -38,9 +39,10 @@ def steady(
     progress=None,
     chunk=20000,
     kick_every=None,
-) -> dict:
+) -> SteadyResult:
     """Heated steady state: a2, a2_err, T, T_err with T in units of T_s of (1.11) (measured over `tau`
-    after `relax_tau` of relaxation, both in the rescaled time (1.18)); also the bias-corrected a2 and theory."""
+    after `relax_tau` of relaxation, both in the rescaled time (1.18)); also the bias-corrected a2 and theory.
+    Returns a `SteadyResult`."""
     alpha = check_settings(
         alpha=alpha, dim=dim, particles=particles, realisations=realisations, dtype=dtype, scheme=scheme
     )
@@ -71,30 +73,30 @@ def steady(
     am, ae = obs.mean_err(a2.mean(axis=1))
     if r.interrupted:  # Ctrl-C during sampling: the outputs taken so far, flagged
         tau = T.shape[1] * dtau
-    return {
-        "a2": float(am),
-        "a2_err": float(ae),
-        "T": float(Tm),
-        "T_err": float(Te),
-        "a2_bias_corrected": float(obs.bias_corrected_a2(am, dim, particles)),
-        "a2_theory": float(theory.a2_steady(alpha, dim)),
-        "c": float(Tm * Ts_th),
-        "c_err": float(Te * Ts_th),
-        "alpha": alpha,
-        "dim": dim,
-        "particles": particles,
-        "realisations": realisations,
-        "seed": seed,
-        "dtype": dtype,
-        "scheme": scheme,
-        "tau": tau,
-        "relax_tau": relax_tau,
-        "kick_every": r.base_cfg.kick_every if scheme == "kicks" else None,
-        "candidates": r.candidates,
-        "majorant_violations": r.majorant_violations(),
-        "interrupted": bool(r.interrupted),
-        "wall_s": time.perf_counter() - t0,
-    }
+    return SteadyResult(
+        a2=float(am),
+        a2_err=float(ae),
+        T=float(Tm),
+        T_err=float(Te),
+        a2_bias_corrected=float(obs.bias_corrected_a2(am, dim, particles)),
+        a2_theory=float(theory.a2_steady(alpha, dim)),
+        c=float(Tm * Ts_th),
+        c_err=float(Te * Ts_th),
+        alpha=alpha,
+        dim=dim,
+        particles=particles,
+        realisations=realisations,
+        seed=seed,
+        dtype=dtype,
+        scheme=scheme,
+        tau=tau,
+        relax_tau=relax_tau,
+        kick_every=r.base_cfg.kick_every if scheme == "kicks" else None,
+        candidates=r.candidates,
+        majorant_violations=r.majorant_violations(),
+        interrupted=bool(r.interrupted),
+        wall_s=time.perf_counter() - t0,
+    )
 
 
 @float64
@@ -111,7 +113,7 @@ def cool(
     dlnT=0.1,
     progress=None,
     chunk=20000,
-) -> dict:
+) -> CoolingResult:
     """Free cooling from a Maxwellian at T = 1 (xi = 0): Haff's law and the homogeneous cooling state.
 
     After `s_relax` collisions per particle (default 10/(1 - alpha^2), several a2 relaxation times),
@@ -119,7 +121,7 @@ def cool(
     `cooling_rate` = -d ln T / ds (s = 2 x accepted collisions / N), by least squares of ln T_r on s_r per
     realisation, then averaged; `cooling_rate_collisions` = (1 - alpha^2) <(g.sigma)^2> / (4 d T) over the
     accepted collisions (T the logarithmic mean over each output interval); `a2` and the first-Sonine
-    form (1 - alpha^2)/d (1 + 3 a2/16)/(1 - a2/16) with the bias-corrected a2.
+    form (1 - alpha^2)/d (1 + 3 a2/16)/(1 - a2/16) with the bias-corrected a2. Returns a `CoolingResult`.
     """
     alpha = check_settings(alpha=alpha, dim=dim, particles=particles, realisations=realisations, dtype=dtype)
     if alpha >= 1:
@@ -186,29 +188,29 @@ def cool(
     am, ae = obs.mean_err(a2.mean(axis=1))
     a2c = float(obs.bias_corrected_a2(am, dim, particles))
     rate_son = float(lam * (1 + 3 * a2c / 16) / (1 - a2c / 16))
-    return {
-        "a2": float(am),
-        "a2_err": float(ae),
-        "cooling_rate": float(rate),
-        "cooling_rate_err": float(rate_err),
-        "cooling_rate_collisions": float(rc),
-        "cooling_rate_collisions_err": float(rc_err),
-        "cooling_rate_sonine": rate_son,
+    return CoolingResult(
+        a2=float(am),
+        a2_err=float(ae),
+        cooling_rate=float(rate),
+        cooling_rate_err=float(rate_err),
+        cooling_rate_collisions=float(rc),
+        cooling_rate_collisions_err=float(rc_err),
+        cooling_rate_sonine=rate_son,
         # the same with the finite-N factor: pairs about the centre of mass have <g^2> = 2 d T N/(N - 1)
-        "cooling_rate_sonine_finite_N": rate_son * particles / (particles - 1),
-        "a2_bias_corrected": a2c,
-        "a2_hcs_theory": float(theory.a2_hcs(alpha, dim)),
-        "energy_balance": float(np.max(np.abs((T0 - T1) - (1 - alpha**2) / 4 * gs2 * 2 / (dim * particles)) / T0)),
-        "alpha": alpha,
-        "dim": dim,
-        "particles": particles,
-        "realisations": realisations,
-        "seed": seed,
-        "dtype": dtype,
-        "s_relax": s_relax,
-        "s_measure": s_measure,
-        "candidates": r.candidates,
-        "majorant_violations": r.majorant_violations(),
-        "interrupted": bool(r.interrupted),
-        "wall_s": time.perf_counter() - t0,
-    }
+        cooling_rate_sonine_finite_N=rate_son * particles / (particles - 1),
+        a2_bias_corrected=a2c,
+        a2_hcs_theory=float(theory.a2_hcs(alpha, dim)),
+        energy_balance=float(np.max(np.abs((T0 - T1) - (1 - alpha**2) / 4 * gs2 * 2 / (dim * particles)) / T0)),
+        alpha=alpha,
+        dim=dim,
+        particles=particles,
+        realisations=realisations,
+        seed=seed,
+        dtype=dtype,
+        s_relax=s_relax,
+        s_measure=s_measure,
+        candidates=r.candidates,
+        majorant_violations=r.majorant_violations(),
+        interrupted=bool(r.interrupted),
+        wall_s=time.perf_counter() - t0,
+    )

@@ -1,230 +1,43 @@
 """Run a driving programme (`granular_jax.programme`) with ensemble DSMC.
 
-Programme semantics for DSMC:
-
-- Drives are steady temperatures; the engine maps T_s to xi with its calibrated
-  T_s = c xi^(4/3) (`calibration`), never with (1.11).
-- `TemperatureCrossing(T)`: each realisation stops at its own first crossing
-  (the collision after which its T is past T; with noise the not-yet-applied
-  noise enters as its expectation), is synchronised there, and its clock for the
-  next stage starts at its own crossing.
-- `RescaleTo(T)`: every realisation's velocities rescaled (about its centre of
-  mass) to exactly T. `GaussianKick(T)`: every component of every velocity
-  receives N(0, (T - T_s) N/(N-1)) with T_s the stage's drive (the R = inf window); the
-  factor makes the mean peculiar T rise by exactly T - T_s once the centre of mass is removed.
-- `MatchTemperature(None)` (the tau_w procedure) reads the ensemble-mean T at the
-  stage start: such a programme is exempt from the reproducibility promise
-  (realisation r's trajectory then depends on the others).
-- Outputs: all particles brought to the output time exactly (the state after all
-  candidates with time <= t_out); the noise is applied up to t_out (both schemes: under
-  "kicks" a synchronisation kicks the noise owed since the last kick, at the current xi).
+It builds a `Runner` and a `DSMCEngine` (`granular_jax.dsmc.backend`: the programme's semantics for DSMC),
+calibrates T_s = c xi^(4/3) where the programme has a drive, runs the programme through the one interpreter
+(`granular_jax.interpreter`) and reports its final stage as a `KovacsResult` with errors.
 """
 
 from __future__ import annotations
 
-import math
 import time
 
 import numpy as np
 
 from .. import theory
+from ..interpreter import run_stages, t_w_of
 from ..precision import float64
 from ..programme import (
     Drive,
-    Duration,
-    GaussianKick,
-    Maxwellian,
     Programme,
     ProgrammeError,
-    RescaleTo,
-    SavedState,
-    SonineState,
-    Stage,
     SteadyState,
 )
 from ..result import KovacsResult
 from . import observables as obs
-from .calibration import calibrate, progress_bar
+from .backend import DSMCEngine
+from .calibration import calibrate
 from .ensemble import kovacs_statistics
 from .runner import Runner
-from .validate import check_settings
 
 __all__ = ["run_programme", "execute", "kovacs_result"]
 
 
-def _bar(progress, desc):
-    return progress_bar(progress, desc)
-
-
-def _drive_T(stage, runner):
-    d = stage.drive
-    if isinstance(d, Drive):
-        return d.T_s
-    if d.target is not None:
-        return d.target
-    return float(np.mean(runner.T))
-
-
-def _t_of(x, unit, T_s, alpha, dim, what):
-    if unit == "t":
-        return x
-    if T_s <= 0:
-        raise ProgrammeError(f"{what} is given in tau, which needs a drive with T_s > 0")
-    return x * 2.0 / (float(theory.zeta0(alpha, dim)) * math.sqrt(T_s))
-
-
-def _xi2(T_s, c):
-    return 0.0 if T_s == 0 else (T_s / c) ** 1.5
-
-
 @float64
-def execute(programme: Programme, runner: Runner, c: float | None, *, record_all=False):
-    """Run `programme` on `runner` (already constructed). Returns a list of per-stage records:
-    {"name", "T_s", "t", "T" (R, K), "a2" (R, K), "s" (R, K), "gs2" (R, K)} (outputs only)."""
-    a, d = runner.alpha, runner.dim
+def execute(programme: Programme, runner: Runner, c: float | None):
+    """Run `programme` on `runner` (already constructed) through the one interpreter, with T_s = c xi^(4/3).
 
-    def need_c(T_s):
-        if T_s > 0 and c is None:
-            raise ProgrammeError("a programme with a drive needs alpha < 1 (no steady state at alpha = 1)")
-
-    ini = programme.initial
-    stages = list(programme.stages)
-    inserted = 0
-    if isinstance(ini, Maxwellian):
-        runner.init_velocities("maxwellian", T=ini.T)
-    elif isinstance(ini, SonineState):
-        runner.init_velocities("sonine", T=ini.T, a2=ini.a2)
-    elif isinstance(ini, SteadyState):
-        if ini.T_s <= 0:
-            raise ProgrammeError("steady state needs T_s > 0")
-        need_c(ini.T_s)
-        runner.init_velocities("maxwellian", T=ini.T_s)
-        stages.insert(0, Stage(Drive(ini.T_s), Duration(tau=ini.relax_tau), name="relax"))
-        inserted = 1  # the relaxation is not part of the programme's windows (t_w counts from its end)
-    elif isinstance(ini, SavedState):
-        from .io import load_state
-
-        runner.init_velocities(velocities=load_state(ini.path, runner))
-    else:
-        raise ProgrammeError(f"unknown initial state {ini!r}")
-
-    for stage in stages:  # refuse an s grid finer than one collision before any work is done
-        if stage.output_unit == "s":
-            _check_counts(stage, runner.N)
-    records = []
-    for stage in stages:
-        T_s = _drive_T(stage, runner)
-        need_c(T_s)
-        runner.set_drive(_xi2(T_s, c))
-        runner.start_stage()
-        rec = {
-            "name": stage.name,
-            "T_s": T_s,
-            "t": [],
-            "T": [],
-            "a2": [],
-            "s": [],
-            "gs2": [],
-            "inserted": len(records) < inserted,
-            "a2_start": np.asarray(runner.a2, float).copy(),
-        }
-        records.append(rec)
-        bar = _bar(runner.progress, stage.name or "stage")
-        try:
-            if isinstance(stage.end, Duration) and stage.end.s is not None:
-                _run_counts(stage, runner, rec, bar)
-            elif isinstance(stage.end, Duration):
-                t_end = _t_of(
-                    stage.end.t if stage.end.t is not None else stage.end.tau,
-                    "t" if stage.end.t is not None else "tau",
-                    T_s,
-                    a,
-                    d,
-                    "the duration",
-                )
-                outs = [_t_of(x, stage.output_unit, T_s, a, d, "outputs") for x in stage.outputs]
-                targets = sorted(set([x for x in outs if x <= t_end * (1 + 1e-12)] + [t_end]))
-                out_set = set(outs)
-                for tt in targets:
-                    runner.run_until(tt, bar=bar)
-                    m = runner.sync(tt)
-                    if tt in out_set:
-                        _record(rec, tt, m, runner.N)
-            else:
-                if stage.outputs:
-                    raise ProgrammeError("outputs are not supported in a stage that ends at a temperature crossing")
-                Tc = stage.end.T
-                direction = -1 if Tc < float(np.mean(runner.T)) else 1
-                if (direction < 0 and T_s >= Tc) or (direction > 0 and T_s <= Tc):
-                    raise ProgrammeError(
-                        f"the stage drive (T_s = {T_s}) never takes T across the crossing temperature {Tc}"
-                    )
-                runner.run_until(np.inf, crossing=direction, T_cross=Tc, bar=bar)
-                runner.sync(None, crossing=direction)
-            rec["t_end"] = runner.t0.copy()  # per-realisation stage-relative physical end (crossing) time
-            if isinstance(stage.action, RescaleTo):
-                runner.rescale_to(stage.action.T)
-            elif isinstance(stage.action, GaussianKick):
-                var = stage.action.T - (T_s if T_s > 0 else float(np.mean(runner.T)))
-                if var < 0:
-                    raise ProgrammeError(f"GaussianKick to T = {stage.action.T} would need a negative variance")
-                # N/(N-1): the kick's centre-of-mass part is removed, so the peculiar T rises by exactly var
-                runner.sync(0.0, extra_var=np.full(runner.R, var * runner.N / (runner.N - 1)))
-        except KeyboardInterrupt:
-            runner.interrupted = True  # the state is now between outputs: not saved as a state (io.save_run)
-        finally:
-            if bar is not None:
-                bar.close()
-        for k in ("T", "a2", "s", "gs2"):
-            rec[k] = np.asarray(rec[k]).T.reshape(runner.R, -1) if rec[k] else np.zeros((runner.R, 0))
-        # (K,) on a time grid; (R, K) on a grid in s (each realisation reaches s_k at its own time)
-        rec["t"] = np.asarray(rec["t"]).T.reshape(runner.R, -1) if rec.get("by_count") else np.asarray(rec["t"])
-        if runner.interrupted:
-            break
-    return records
-
-
-def counts_for(s_values, N):
-    """Accepted-collision counts n with 2 n / N = s, rounded to the nearest count."""
-    return [int(round(x * N / 2)) for x in s_values]
-
-
-def _check_counts(stage, N):
-    outs = counts_for(stage.outputs, N)
-    if len(set(outs)) < len(outs):
-        raise ProgrammeError(
-            f"outputs in s are closer than one collision (2/N = {2 / N:g} in s at particles = {N}): "
-            "use fewer outputs or a longer s range"
-        )
-    return outs
-
-
-def _run_counts(stage, runner, rec, bar):
-    """A stage on a grid of collisions per particle: every realisation stops right after its accepted
-    collision number n_k = s_k N / 2 of the stage (at its own time), is synchronised there and recorded;
-    the stage ends at Duration(s) the same way."""
-    N = runner.N
-    outs = counts_for(stage.outputs, N)  # distinct: `execute` checked them before any work
-    n_end = counts_for([stage.end.s], N)[0]
-    out_set = set(outs)
-    rec["by_count"] = True
-    rec["s_grid"] = np.asarray(stage.outputs, float)
-    for n in sorted(set(outs + [n_end])):
-        if np.all(runner.accepted() >= n):  # already there: an output at s = 0
-            m = runner.sync(runner.t0)
-        else:
-            runner.run_until(np.inf, n_stop=n, bar=bar)
-            m = runner.sync(None)
-            runner.clear_stops()
-        if n in out_set:
-            _record(rec, m["t"], m, N)
-
-
-def _record(rec, t, m, N):
-    """Append one output, all keys at once (an interrupt cannot leave the lists of unequal length)."""
-    row = {"t": t, "T": m["T"], "a2": m["a2"], "gs2": m["gs2"], "s": 2.0 * m["n_acc"] / N}
-    for k, v in row.items():
-        rec[k].append(v)
+    Returns one record per stage run (the inserted relaxation of a `SteadyState` first):
+    {"name", "T_s", "t", "T" (R, K), "a2" (R, K), "s" (R, K), "gs2" (R, K), "t_end" (R,), "a2_start" (R,),
+    "inserted"} (outputs only; see `granular_jax.dsmc.backend` for the programme's semantics)."""
+    return run_stages(programme, DSMCEngine(runner, c))
 
 
 def _get_calibration(calibration, *, alpha, dim, particles, scheme, dtype, progress, **cal_kw):
@@ -286,21 +99,9 @@ def run_programme(
     combined with c_err/(2c); `extremum` from a fit with bootstrap errors; A2_ini = a2(t_w)/a2_s from
     bias-corrected a2 (meta `A2_ini_raw`: the ratio of the raw estimators).
     """
-    alpha = check_settings(
-        alpha=alpha, dim=dim, particles=particles, realisations=realisations, dtype=dtype, scheme=scheme
-    )
     if not isinstance(programme, Programme):
         raise ProgrammeError("programme must be a granular_jax.programme.Programme")
-    from .calibration import realisations_for_run
-
-    # sized from this run by default, so the calibration's error stays under ~0.4 of the run's own
-    cal_kw = (
-        {"realisations": realisations_for_run(realisations, calibration_tau), "at_least": True}
-        if calibration_realisations is None
-        else {"realisations": calibration_realisations}
-    )
-    if calibration_tau is not None:
-        cal_kw["tau"] = calibration_tau
+    # the engine's construction checks alpha, dim, N, R, dtype and scheme (once: validate.check_settings)
     runner = Runner(
         alpha=alpha,
         dim=dim,
@@ -316,18 +117,26 @@ def run_programme(
         group_size=group_size,
         candidates_per_step=candidates_per_step,
     )
+    from .calibration import realisations_for_run
+
+    # sized from this run by default, so the calibration's error stays under ~0.4 of the run's own
+    cal_kw = (
+        {"realisations": realisations_for_run(realisations, calibration_tau), "at_least": True}
+        if calibration_realisations is None
+        else {"realisations": calibration_realisations}
+    )
+    if calibration_tau is not None:
+        cal_kw["tau"] = calibration_tau
     cal = _get_calibration(
         calibration,
-        alpha=alpha,
-        dim=dim,
-        particles=particles,
+        alpha=runner.alpha,
+        dim=runner.dim,
+        particles=runner.N,
         scheme=scheme,
         dtype=dtype,
         progress=runner.progress,
         **cal_kw,
     )
-    if cal is None and any(not (isinstance(s.drive, Drive) and s.drive.T_s == 0) for s in programme.stages):
-        raise ProgrammeError("alpha must be < 1 for a programme with a drive (no steady state at alpha = 1)")
     c = None if cal is None else cal["c"]
     t_start = time.perf_counter()
     records = execute(programme, runner, c)
@@ -368,15 +177,7 @@ def _final_T_s(programme, rec):
     return d.target if d.target is not None else rec["T_s"]
 
 
-def _t_w(records):
-    """Per-realisation t_w: the summed durations of the windows (the stages before the final one, not the
-    inserted relaxation), each realisation's own crossing time for a crossing stage."""
-    win = [r for r in records[:-1] if not r.get("inserted")]
-    if not records or any("t_end" not in r for r in win):
-        return None
-    return sum((np.asarray(r["t_end"], float) for r in win), np.zeros_like(np.asarray(records[-1]["a2_start"])))
-
-
+@float64
 def kovacs_result(final, programme, runner, cal, *, n_boot=100, wall=None, complete=True, records=None) -> KovacsResult:
     a, d, N = runner.alpha, runner.dim, runner.N
     T_s = final["T_s"]
@@ -393,7 +194,9 @@ def kovacs_result(final, programme, runner, cal, *, n_boot=100, wall=None, compl
     b, b_err, a2m, a2e, Te = st["beta_minus_1"], st["beta_minus_1_err"], st["a2"], st["a2_err"], st["T_err"]
     Tm, a2_ini, a2_ini_e, extremum = st["T"], st["a2_ini"], st["a2_ini_err"], st["extremum"]
     A2_ini, A2_ini_err, A2_ini_raw = st["A2_ini"], st["A2_ini_err"], st["A2_ini_raw"]
-    t_w = _t_w(records) if records is not None else None
+    t_w = t_w_of(records) if records is not None else None
+    if t_w is not None:  # per realisation (zeros without windows)
+        t_w = np.zeros(runner.R) + t_w
     meta = {
         "particles": N,
         "realisations": runner.R,

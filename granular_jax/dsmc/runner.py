@@ -24,6 +24,7 @@ from .collisions import beta1
 from .initial import generator, maxwellian, sonine_or_gamma
 from .state import Config, new_ensemble
 from .thermostat import kick_every as paper_kick_every
+from .validate import check_settings
 
 __all__ = ["Runner"]
 
@@ -68,7 +69,10 @@ class Runner:
         keeps it fixed until the next synchronisation). `candidates_per_step`: K, the block of candidates
         each realisation draws per loop iteration (default `default_block(N)`); every K gives the same
         candidate sequence and outcomes as K = 1 (engine._step)."""
-        self.alpha = float(alpha)
+        # the engine's construction is where its parameters are checked, once, and converted
+        self.alpha = check_settings(
+            alpha=alpha, dim=dim, particles=particles, realisations=realisations, dtype=dtype, scheme=scheme
+        )
         self.dim = int(dim)
         self.N = int(particles)
         self.R = int(realisations)

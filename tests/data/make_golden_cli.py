@@ -115,6 +115,9 @@ def run_all(names=None):
     names = list(COMMANDS) if names is None else list(names)
     env = dict(os.environ, GRANULAR_JAX_CACHE="", GRANULAR_JAX_CORES_HINT="0")
     env.pop("XLA_FLAGS", None)
+    # the package of this checkout, not whatever copy is installed (a stale non-editable install would pass)
+    root = str(HERE.parent.parent)
+    env["PYTHONPATH"] = os.pathsep.join([root] + [p for p in env.get("PYTHONPATH", "").split(os.pathsep) if p])
     with tempfile.TemporaryDirectory() as tmp:
         res = os.path.join(tmp, "res.json")
         p = subprocess.run(
@@ -131,6 +134,8 @@ def _child(res, names):
 
     from granular_jax import cli
 
+    if not Path(cli.__file__).resolve().is_relative_to(HERE.parent.parent):
+        raise RuntimeError(f"the child imported granular_jax from {cli.__file__}, not from this checkout")
     out = {}
     with tempfile.TemporaryDirectory() as tmp:
         npz = os.path.join(tmp, "run.npz")
