@@ -7,10 +7,12 @@ DSMC) and knows only how to evolve it under a constant drive; it maps a drive's 
 its own xi (the closed form (1.11), or DSMC's calibrated c xi^(4/3)).
 
 A new engine (or a new thermostat as an engine option) is one subclass of `Engine`: tests/test_interpreter.py
-has a toy one. Records are dicts, one per stage, with at least the keys `name`, `T_s`, `t` (output times from
-the stage's start), `T`, `a2` (at the outputs), `inserted` (a stage the interpreter added, e.g. DSMC's
-relaxation into a `SteadyState`) and, once the stage is done, `t_end` (its duration; per realisation for
-DSMC). Engines add their own keys.
+has a toy one. Records are dicts, one per stage, made by `begin_stage`: they hold at least `name`, `T_s` and
+`inserted` (a stage the interpreter added, e.g. DSMC's relaxation into a `SteadyState`); the interpreter adds
+`last` (the programme's final stage) and, after a Ctrl-C the engine kept, `interrupted`. A stage with outputs
+records `t` (output times from the stage's start), `T` and `a2` there. `advance`, `cross` and
+`advance_collisions` must set `t_end`, the stage's duration (per realisation for DSMC): t_w is summed from it,
+and the interpreter stops with an error naming the engine where it is missing. Engines add their own keys.
 """
 
 from __future__ import annotations
@@ -75,7 +77,7 @@ class Engine(abc.ABC):
 
     @abc.abstractmethod
     def advance(self, span: Span, record: dict) -> None:
-        """Evolve for `span.t_end`, recording the state at the span's outputs."""
+        """Evolve for `span.t_end`, recording the state at the span's outputs; set `record["t_end"]`."""
 
     def advance_collisions(self, stage, record: dict) -> None:
         """A stage that ends after `Duration(s=...)` (collisions per particle): event-driven engines only."""
@@ -85,7 +87,7 @@ class Engine(abc.ABC):
 
     @abc.abstractmethod
     def cross(self, T_cross: float, direction: int, record: dict) -> None:
-        """Evolve until T crosses `T_cross` (direction -1: from above, +1: from below)."""
+        """Evolve until T crosses `T_cross` (direction -1: from above, +1: from below); set `record["t_end"]`."""
 
     @abc.abstractmethod
     def apply(self, action, T_s: float, record: dict) -> None:

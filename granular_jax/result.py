@@ -45,7 +45,7 @@ def to_json_value(x, nonfinite: str = "null"):
     return x
 
 
-@dataclass
+@dataclass(frozen=True)
 class KovacsResult:
     """The state after t_w on the output grid, from any engine.
 
@@ -58,6 +58,8 @@ class KovacsResult:
     - `extremum`: {"tau", "beta_minus_1"} of the hump (plus errors for DSMC).
     - `*_err`: standard errors (None for deterministic engines).
     - `meta`: engine, parameters, the programme, which limits were used.
+
+    Immutable (fields cannot be reassigned; the arrays and `meta` are the engine's own, not copies).
     """
 
     tau: np.ndarray
@@ -89,3 +91,7 @@ class KovacsResult:
             d["A2_ini_err"] = self.A2_ini_err
         d.update(self.meta)
         return to_json_value(d)
+
+    def to_json(self) -> dict:
+        """The JSON form every command prints (the same as `to_dict`)."""
+        return self.to_dict()

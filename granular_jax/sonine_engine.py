@@ -90,6 +90,9 @@ class SonineEngine(Engine):
     # --- the protocol -------------------------------------------------------------------------------
 
     def check(self, stages):
+        for stage in stages:
+            if isinstance(stage.end, Duration) and stage.end.s is not None:
+                self.advance_collisions(stage, None)  # refused: the message names the dsmc engine
         final = stages[-1]
         if self.dense is not None:
             return
@@ -101,6 +104,7 @@ class SonineEngine(Engine):
             raise ProgrammeError("the final stage must end after a Duration(tau=...) for the theory and sonine engines")
 
     def init(self, initial):
+        self.notes = []
         if isinstance(initial, SteadyState):
             self.T, self.a2 = float(initial.T_s), self.a2_s
         elif isinstance(initial, Maxwellian):
@@ -127,7 +131,14 @@ class SonineEngine(Engine):
             raise ProgrammeError(
                 "the final stage needs a drive with T_s > 0 and alpha < 1 (its outputs are in tau of (1.18))"
             )
-        return {"name": stage.name, "T_s": T_s, "inserted": inserted, "T_start": self.T, "a2_start": self.a2}
+        return {
+            "name": stage.name,
+            "T_s": T_s,
+            "inserted": inserted,
+            "last": last,
+            "T_start": self.T,
+            "a2_start": self.a2,
+        }
 
     def advance(self, span: Span, rec):
         if self.dense is not None:
@@ -226,6 +237,7 @@ class SonineEngine(Engine):
         rec["T"] = rec["T_s"] / (1 + bm1) ** 2  # beta = sqrt(T_s / T), (1.12)
         self.T, self.a2 = float(rec["T"][-1]), float(a2[-1])
 
+    @float64
     def extremum(self, rec):
         """The first extremum of beta - 1 in the stage of `rec` (a stage reported in tau)."""
         x0, u0 = rec["x0"], rec["u0"]
@@ -242,13 +254,16 @@ class SonineEngine(Engine):
 
 
 class TheoryEngine(SonineEngine):
-    """The Sonine engine with stages reported in tau by the closed forms (2.13) and (2.8b) instead of (1.17).
+    """The Sonine engine with the final stage reported in tau by the closed forms (2.13) and (2.8b) instead
+    of (1.17); the windows are the Sonine engine's ODEs (a window's outputs too).
 
     (2.13) assumes beta = 1 at the stage's start (a note says so where it is not)."""
 
     name = "theory"
 
     def _rescaled(self, span, rec):
+        if not rec["last"]:
+            return super()._rescaled(span, rec)
         x0, u0 = self._deviations(rec)
         if abs(x0) > 1e-12:
             self.notes.append(
@@ -258,12 +273,9 @@ class TheoryEngine(SonineEngine):
         a2_ini = self.a2
         bm1 = np.asarray(theory.hump(jnp.asarray(taus, self.dtype), a2_ini, self.a2_s, self.model.B))  # (2.13)
         a2 = self.a2_s + u0 * np.exp(-4 * self.B * taus)  # (2.8b)
-        self._record_rescaled(rec, span, taus, bm1, a2)
-        if span.tau_end is not None and span.tau_end > taus[-1]:
-            end = np.asarray([span.tau_end])
-            x = float(np.asarray(theory.hump(jnp.asarray(end, self.dtype), a2_ini, self.a2_s, self.model.B))[0])
-            self.T, self.a2 = rec["T_s"] / (1 + x) ** 2, float(self.a2_s + u0 * np.exp(-4 * self.B * span.tau_end))
+        self._record_rescaled(rec, span, taus, bm1, a2)  # the last stage: no later stage needs its end state
 
+    @float64
     def extremum(self, rec):
         if rec["u0"] == 0:
             return {"tau": None, "beta_minus_1": None}

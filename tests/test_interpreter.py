@@ -162,3 +162,45 @@ def test_ctrl_c_keeps_the_records_only_where_the_engine_says_so():
     eng.keep = False
     with pytest.raises(KeyboardInterrupt):
         run_stages(prog, eng)
+
+
+def test_heating_crossing_and_a_stage_starting_at_its_crossing():
+    eng = Newton()
+    prog = Programme(SonineState(T=0.5), (Stage(Drive(2.0), TemperatureCrossing(T=1.0)),))
+    (rec,) = run_stages(prog, eng)
+    assert rec["direction"] == 1 and rec["t_end"] == pytest.approx(math.log(1.5 / 1.0) / eng.k, rel=1e-14)
+    at = Programme(SonineState(T=1.0), (Stage(Drive(2.0), TemperatureCrossing(T=1.0)),))
+    with pytest.raises(ProgrammeError, match="nothing to cross"):
+        run_stages(at, Newton())
+
+
+def test_an_engine_that_forgets_t_end_is_named():
+    class Forgetful(Newton):
+        def cross(self, T_cross, direction, rec):
+            self.T = T_cross
+
+    prog = Programme(SonineState(T=1.0), (Stage(Drive(0.1), TemperatureCrossing(T=0.5)),))
+    with pytest.raises(RuntimeError, match="'newton' did not record the duration t_end"):
+        run_stages(prog, Forgetful())
+
+
+@pytest.mark.parametrize("engine", ["sonine", "theory"])
+@pytest.mark.parametrize("window_end", [Duration(tau=0.5), Duration(t=2.0)])
+def test_window_outputs_do_not_change_the_state_handed_on(engine, window_end):
+    """A window's outputs (in tau or in t) are recorded and the next stage starts from the window's end state,
+    as without outputs: to the solvers' tolerance (rtol 1e-10), far below the hump (~1e-3 here)."""
+    from granular_jax.kovacs import run_programme
+
+    def prog(outputs, unit):
+        window = Stage(Drive(0.3), window_end, outputs=outputs, output_unit=unit, name="window")
+        final = Stage(MatchTemperature(), Duration(tau=1.0), outputs=tuple(np.linspace(0, 1, 6)), name="final")
+        return Programme(SteadyState(1.0), (window, final))
+
+    ref = run_programme(prog((), "tau"), alpha=0.5, engine=engine)
+    for outputs, unit in (((0.1, 0.2), "tau"), ((0.0,), "tau"), ((0.3, 0.6), "t")):
+        r = run_programme(prog(outputs, unit), alpha=0.5, engine=engine)
+        assert r.meta["t_w"] == ref.meta["t_w"]
+        assert r.meta["T_final_drive"] == pytest.approx(ref.meta["T_final_drive"], rel=1e-9)
+        assert r.A2_ini == pytest.approx(ref.A2_ini, rel=1e-8)
+        scale = np.max(np.abs(ref.beta_minus_1))
+        assert np.max(np.abs(r.beta_minus_1 - ref.beta_minus_1)) < 1e-7 * scale
