@@ -72,6 +72,13 @@ def run_programme(
     if not isinstance(programme, Programme):
         raise ProgrammeError("programme must be a granular_jax.programme.Programme")
     final = programme.stages[-1]
+    # the Kovacs result is the final stage in tau of its drive (1.18): refused otherwise, before any work
+    if final.output_unit != "tau":
+        raise ProgrammeError(
+            "the theory and sonine engines report the final stage in tau (outputs in t or s need the dsmc engine)"
+        )
+    if not (isinstance(final.end, Duration) and final.end.tau is not None):
+        raise ProgrammeError("the final stage must end after a Duration(tau=...) for the theory and sonine engines")
     run = programme
     if not final.outputs and isinstance(final.end, Duration) and final.end.tau is not None:
         grid = dataclasses.replace(final, outputs=tuple(np.linspace(0, final.end.tau, 201)))

@@ -9,6 +9,8 @@ __all__ = [
     "plot_sweep_extrema",
     "plot_A2_map",
     "plot_B_vs_alpha",
+    "plot_mpemba",
+    "save_mpemba_plot",
 ]
 
 
@@ -160,3 +162,46 @@ def plot_B_vs_alpha(fits, ax=None, dim=2):
     ax.set_ylabel("B")
     ax.legend()
     return fig
+
+
+def plot_mpemba(result, reference=None):
+    """T(t) (top) and a2(t) (bottom) of the hot and cold states of an `MpembaResult`, the crossing marked;
+    `reference`: another result (e.g. the Sonine engine's beside DSMC) drawn as lines."""
+    import matplotlib
+
+    matplotlib.use("Agg", force=False)
+    import matplotlib.pyplot as plt
+
+    fig, (a, b) = plt.subplots(2, 1, figsize=(6, 6), sharex=True, layout="constrained")
+    for r, style in ((result, "o" if result.engine == "dsmc" else "-"), (reference, "-")):
+        if r is None:
+            continue
+        for name, col in (("hot", "C3"), ("cold", "C0")):
+            T, a2 = getattr(r, f"T_{name}"), getattr(r, f"a2_{name}")
+            Te, ae = getattr(r, f"T_{name}_err"), getattr(r, f"a2_{name}_err")
+            lab = f"{name} ({r.engine})"
+            if Te is not None:
+                a.errorbar(r.t, T, yerr=Te, fmt=style, ms=2, color=col, alpha=0.6, label=lab)
+                b.errorbar(r.t, a2, yerr=ae, fmt=style, ms=2, color=col, alpha=0.6, label=lab)
+            else:
+                a.plot(r.t, T, style, color=col, label=lab)
+                b.plot(r.t, a2, style, color=col, label=lab)
+    m = result.meta
+    a.axhline(m["target_temperature"], color="0.5", ls="--", lw=0.8)
+    if result.crossing_time is not None:
+        for ax in (a, b):
+            ax.axvline(result.crossing_time, color="k", ls=":", lw=0.8)
+    a.set_ylabel("T (unit $T_s(\\xi_0)$)")
+    b.set_ylabel("$a_2$")
+    b.set_xlabel("t")
+    a.set_title(f"Mpemba test ({m['effect']}), alpha = {m['alpha']}, d = {m['dim']}, T1 = {m['target_temperature']}")
+    a.legend(fontsize=8)
+    return fig
+
+
+def save_mpemba_plot(result, path, reference=None):
+    fig = plot_mpemba(result, reference=reference)
+    fig.savefig(path, dpi=120)
+    import matplotlib.pyplot as plt
+
+    plt.close(fig)

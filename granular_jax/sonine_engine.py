@@ -93,15 +93,6 @@ class SonineEngine(Engine):
         for stage in stages:
             if isinstance(stage.end, Duration) and stage.end.s is not None:
                 self.advance_collisions(stage, None)  # refused: the message names the dsmc engine
-        final = stages[-1]
-        if self.dense is not None:
-            return
-        if final.output_unit != "tau":
-            raise ProgrammeError(
-                "the theory and sonine engines report the final stage in tau (outputs in t or s need the dsmc engine)"
-            )
-        if not (isinstance(final.end, Duration) and final.end.tau is not None):
-            raise ProgrammeError("the final stage must end after a Duration(tau=...) for the theory and sonine engines")
 
     def init(self, initial):
         self.notes = []
@@ -127,10 +118,6 @@ class SonineEngine(Engine):
         self.xi2 = m.zeta0 * (1 + 3 * m.a2_s / 16) * T_s**1.5 if T_s > 0 else 0.0
 
     def begin_stage(self, stage, T_s, *, inserted, last):
-        if last and self.dense is None and T_s <= 0:
-            raise ProgrammeError(
-                "the final stage needs a drive with T_s > 0 and alpha < 1 (its outputs are in tau of (1.18))"
-            )
         return {
             "name": stage.name,
             "T_s": T_s,

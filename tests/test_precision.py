@@ -101,7 +101,7 @@ def test_the_public_api_wears_float64():
     an explicit list of those that compute nothing in JAX (or are kernels, traced inside an entry point)."""
     import inspect
 
-    from granular_jax import figures, fit, interpreter, kovacs, sonine, sweep, theory
+    from granular_jax import figures, fit, interpreter, kovacs, mpemba, sonine, sweep, theory
     from granular_jax.dsmc import calibration, run
     from granular_jax.dsmc.bench import bench
     from granular_jax.dsmc.runner import Runner
@@ -117,9 +117,10 @@ def test_the_public_api_wears_float64():
         "run": set(),
         "figures": set(),
         "interpreter": {"settle_drive", "span_of"},  # host arithmetic on floats
+        "mpemba": {"MpembaResult", "relaxation_programme", "crossing_time", "check_state", "default_t_max"},
     }
     missing = []
-    for mod in (theory, sonine, kovacs, fit, sweep, figures, calibration, run, interpreter):
+    for mod in (theory, sonine, kovacs, fit, sweep, figures, calibration, run, interpreter, mpemba):
         name = mod.__name__.rsplit(".", 1)[-1]
         for attr in mod.__all__:
             obj = getattr(mod, attr)
