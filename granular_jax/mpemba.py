@@ -97,9 +97,9 @@ def check_state(name, state, dim) -> tuple[float, float]:
     if not (T > 0 and math.isfinite(T)):
         raise ProgrammeError(f"{name} temperature must be in (0, inf), got {T}")
     if not (a2 > -2 / (dim + 2) and math.isfinite(a2)):
-        raise ProgrammeError(
-            f"{name} a2 must be > -2/(d+2) = {-2 / (dim + 2):.4g} (<v^4> >= <v^2>^2) and finite, got {a2}"
-        )
+        # <v^4> >= <v^2>^2 gives a2 >= -2/(d+2); the bound itself is one speed for every particle, a state
+        # the DSMC sampler cannot draw and the Sonine equations do not describe
+        raise ProgrammeError(f"{name} a2 must be > -2/(d+2) = {-2 / (dim + 2):.4g} and finite, got {a2}")
     return T, a2
 
 
@@ -115,15 +115,17 @@ def relaxation_programme(T, a2, target_temperature, t_max, n_outputs=201) -> Pro
     return Programme(SonineState(T=T, a2=a2), (stage,), meta={"mpemba": True})
 
 
-def crossing_time(t, T_hot, T_cold, err=None, sigmas=3.0):
+def crossing_time(t, T_hot, T_cold, err=None, sigmas=3.0, start=None):
     """The first t > 0 where T_hot - T_cold changes sign, by linear interpolation on the grid (None: none),
     and the index k of the bracketing interval [t_k, t_k+1].
 
     With `err` (the standard error of T_hot - T_cold at each point, DSMC) a crossing counts only once the
     difference stands at more than `sigmas` errors on the other side: noise makes two curves that relax to
-    the same T1 cross many times; the crossing reported is the last sign change before that point."""
+    the same T1 cross many times; the crossing reported is the last sign change before that point. `start`:
+    the sign of T_hot - T_cold at t = 0 when it is known (+1: the hot sample is hotter by construction; a
+    measured first point within noise must not set it); by default the sign of the first point."""
     d = np.asarray(T_hot, float) - np.asarray(T_cold, float)
-    s0 = np.sign(d[0])
+    s0 = np.sign(d[0]) if start is None else float(start)
     other = (np.sign(d) == -s0) & (np.arange(d.size) > 0)
     if err is not None:
         other &= np.abs(d) > sigmas * np.asarray(err, float)
@@ -131,6 +133,8 @@ def crossing_time(t, T_hot, T_cold, err=None, sigmas=3.0):
         return None, None
     k_sig = int(np.argmax(other))
     same = np.flatnonzero(np.sign(d[:k_sig]) == s0)
+    if same.size == 0:  # already past zero at the first point (start given): the crossing is before t_0
+        return float(t[0]), 0
     k = int(same[-1])  # the last point on the starting side before the significant one
     if d[k + 1] == 0:
         return float(t[k + 1]), k
@@ -140,22 +144,25 @@ def crossing_time(t, T_hot, T_cold, err=None, sigmas=3.0):
 def _sonine(eng, hot, cold, T1, t_max, n_outputs):
     recs = [run_stages(relaxation_programme(*s, T1, t_max, n_outputs), eng)[0] for s in (hot, cold)]
     t = recs[0]["t"]
-    tc, k = crossing_time(t, recs[0]["T"], recs[1]["T"])
+    tc, k = crossing_time(t, recs[0]["T"], recs[1]["T"], start=1)
     if tc is not None:
-        tc = _refine(eng, (recs[0]["T"][k], recs[0]["a2"][k]), (recs[1]["T"][k], recs[1]["a2"][k]), t[k], t[k + 1])
+        y_h, y_c = (recs[0]["T"][k], recs[0]["a2"][k]), (recs[1]["T"][k], recs[1]["a2"][k])
+        tc = _refine(eng, T1, y_h, y_c, t[k], t[k + 1])
     return t, recs, tc
 
 
-def _refine(eng, y_hot, y_cold, t0, t1, iters=60):
-    """Bisection of T_hot - T_cold on the ODE from the states at t0 (bracket [t0, t1]) to rounding."""
+def _refine(eng, T1, y_hot, y_cold, t0, t1, iters=60):
+    """Bisection of T_hot - T_cold on the ODE under the drive of T1 from the states at t0 (bracket [t0, t1])
+    to rounding."""
     y_h, y_c = jnp.asarray(y_hot, eng.dtype), jnp.asarray(y_cold, eng.dtype)
+    xi2 = jnp.asarray(eng.model.drive_xi2(T1), eng.dtype)  # (1.9)
 
     def diff(s):
         if s == 0:
             return float(y_h[0] - y_c[0])
         dt = jnp.asarray(s, eng.dtype)
-        T_h = solve_physical(eng.model, eng._xi2(), y_h, dt, tol=eng.tol)[1][0]
-        T_c = solve_physical(eng.model, eng._xi2(), y_c, dt, tol=eng.tol)[1][0]
+        T_h = solve_physical(eng.model, xi2, y_h, dt, tol=eng.tol)[1][0]
+        T_c = solve_physical(eng.model, xi2, y_c, dt, tol=eng.tol)[1][0]
         return float(T_h - T_c)
 
     lo, hi = 0.0, t1 - t0
@@ -166,17 +173,20 @@ def _refine(eng, y_hot, y_cold, t0, t1, iters=60):
             break
         f_mid = diff(mid)
         if f_mid == 0:
-            return t0 + mid
+            return float(t0 + mid)
         if (f_mid > 0) == (f_lo > 0):
             lo, f_lo = mid, f_mid
         else:
             hi = mid
-    return t0 + 0.5 * (lo + hi)
+    return float(t0 + 0.5 * (lo + hi))
 
 
 def _dsmc_runners(alpha, dim, particles, realisations, seed, dtype, progress):
     """The two ensembles (their construction checks alpha, dim, N, R, dtype once)."""
     from .dsmc.runner import Runner
+
+    if isinstance(seed, bool) or int(seed) != seed or seed < 0:
+        raise ProgrammeError(f"seed must be an integer >= 0, got {seed}")
 
     runners = [
         Runner(
@@ -192,6 +202,8 @@ def _dsmc_runners(alpha, dim, particles, realisations, seed, dtype, progress):
     ]
     if runners[0].alpha >= 1:
         raise ProgrammeError("alpha must be < 1 for a heated gas (an elastic driven gas heats forever)")
+    if runners[0].R < 2:
+        raise ProgrammeError(f"realisations must be >= 2 for the dsmc engine (errors need two), got {realisations}")
     return runners
 
 
@@ -214,23 +226,23 @@ def _dsmc(runners, hot, cold, T1, t_max, n_outputs, *, seed, n_boot):
         Tm, Te = obs.mean_err(rec["T"])
         am, ae = obs.mean_err(rec["a2"])
         out[f"T_{name}"], out[f"T_{name}_err"] = Tm, Te
-        out[f"a2_{name}"] = np.asarray(obs.bias_corrected_a2(am, dim, particles))
-        out[f"a2_{name}_err"] = ae
+        out[f"a2_{name}"], out[f"a2_{name}_err"] = am, ae  # the raw estimator, as every a2 curve of the package
     d_err = np.sqrt(out["T_hot_err"] ** 2 + out["T_cold_err"] ** 2)  # independent ensembles
-    tc, _ = crossing_time(t, out["T_hot"], out["T_cold"], err=d_err, sigmas=SIGMAS)
+    tc, _ = crossing_time(t, out["T_hot"], out["T_cold"], err=d_err, sigmas=SIGMAS, start=1)
     # bootstrap over realisations of each ensemble: the crossing's error and how often it is seen at all
     g = np.random.default_rng(seed)
     boots = []
     for _ in range(n_boot):
         Th = recs[0]["T"][g.integers(0, realisations, realisations)].mean(axis=0)
         Tc = recs[1]["T"][g.integers(0, realisations, realisations)].mean(axis=0)
-        boots.append(crossing_time(t, Th, Tc, err=d_err, sigmas=SIGMAS)[0])
+        boots.append(crossing_time(t, Th, Tc, err=d_err, sigmas=SIGMAS, start=1)[0])
     seen = [b for b in boots if b is not None]
     extra = {
         # half the 16-84% range: one late bootstrap crossing must not set the error
         "crossing_time_err": float(np.diff(np.percentile(seen, [16, 84]))[0] / 2)
         if tc is not None and len(seen) > 1
         else None,
+        # resampled about the observed means: a diagnostic, not a p-value (noise alone gives ~5-15% here)
         "crossing_seen_fraction": len(seen) / n_boot,
         "calibration": {k: cal[k] for k in ("c", "c_err", "a2_steady", "a2_steady_err")},
         "particles": particles,
@@ -238,10 +250,12 @@ def _dsmc(runners, hot, cold, T1, t_max, n_outputs, *, seed, n_boot):
         "seed": seed,
         "dtype": r0.dtype,
         "initial_states": "sampled: isotropic with the prescribed T and fourth moment (first-Sonine form for "
-        "0 <= a2 <= 4/(d+2), Gamma speed family otherwise); hot with seed, cold with seed + 1",
+        "0 <= a2 <= 4/(d+2), Gamma speed family otherwise), the centre of mass removed (so the peculiar T "
+        "starts (N-1)/N of the prescribed one on average); hot with seed, cold with seed + 1",
         "crossing_rule": f"the last sign change of the mean T_hot - T_cold before it stands {SIGMAS:g} standard "
         "errors on the other side",
-        "a2_estimator": "per-realisation (d/(d+2)) m4/m2^2 - 1 about the centre of mass, averaged, bias-corrected",
+        "a2_estimator": "raw: per-realisation (d/(d+2)) m4/m2^2 - 1 about the centre of mass, averaged; bias "
+        "O(1/N): about -(2 + (d+12) a2)/(dN) in DSMC states (docs/dsmc.md), different at sampled states",
     }
     return t, out, tc, extra
 
@@ -309,6 +323,7 @@ def mpemba(
         raise ProgrammeError(f"t-max must be in (0, inf), got {t_max}")
     t, out, tc, extra = _dsmc(runners, hot, cold, T1, t_max, n_outputs, seed=seed, n_boot=n_boot)
     meta.update(alpha=alpha, dim=dim, t_max=t_max, **{k: v for k, v in extra.items() if k != "crossing_time_err"})
+    meta["crossing_time_err"] = extra["crossing_time_err"]  # null in the JSON where there is no crossing
     return MpembaResult(
         t=t, crossing_time=tc, engine="dsmc", crossing_time_err=extra["crossing_time_err"], meta=meta, **out
     )
@@ -323,20 +338,27 @@ def crossing_diagram(*, alpha, dim=2, cold, target_temperature, dT, a2_hot, t_ma
     eng = SonineEngine(alpha=alpha, dim=dim)
     cold = check_state("cold", cold, eng.dim)
     T1 = float(target_temperature)
+    if not (T1 > 0 and math.isfinite(T1)):
+        raise ProgrammeError(f"target-temperature must be in (0, inf), got {target_temperature}")
     t_max = default_t_max(T1, eng.alpha, eng.dim) if t_max is None else float(t_max)
-    dT, a2_hot = np.asarray(dT, float), np.asarray(a2_hot, float)
+    if not (t_max > 0 and math.isfinite(t_max)):
+        raise ProgrammeError(f"t-max must be in (0, inf), got {t_max}")
+    dT, a2_hot = np.asarray(dT, float), np.sort(np.asarray(a2_hot, float))
+    if not np.all(dT > 0):
+        raise ProgrammeError("dT must be > 0 (the hot sample is the hotter one)")
     rc = run_stages(relaxation_programme(*cold, T1, t_max, n_outputs), eng)[0]
 
     def cross(dt, a2):
         hot = check_state("hot", (cold[0] + dt, a2), eng.dim)
         rh = run_stages(relaxation_programme(*hot, T1, t_max, n_outputs), eng)[0]
-        tc, k = crossing_time(rc["t"], rh["T"], rc["T"])
+        tc, k = crossing_time(rc["t"], rh["T"], rc["T"], start=1)
         if tc is None:
             return math.nan
-        return _refine(eng, (rh["T"][k], rh["a2"][k]), (rc["T"][k], rc["a2"][k]), rc["t"][k], rc["t"][k + 1])
+        return _refine(eng, T1, (rh["T"][k], rh["a2"][k]), (rc["T"][k], rc["a2"][k]), rc["t"][k], rc["t"][k + 1])
 
     times = np.array([[cross(dt, a2) for a2 in a2_hot] for dt in dT])
-    boundary = np.full(dT.size, math.nan)
+    boundary = np.full(dT.size, math.nan)  # NaN: no crossing in the range, or already at its lowest a2
+    below = np.zeros(dT.size, bool)  # True: a crossing at the lowest a2 of the grid (the boundary is below it)
     for i, dt in enumerate(dT):
         yes = np.flatnonzero(np.isfinite(times[i]))
         if yes.size == 0:
@@ -344,7 +366,7 @@ def crossing_diagram(*, alpha, dim=2, cold, target_temperature, dT, a2_hot, t_ma
         hi = a2_hot[yes[0]]
         lo = a2_hot[yes[0] - 1] if yes[0] > 0 else None
         if lo is None:
-            boundary[i] = hi  # a crossing already at the grid's lowest a2: the boundary is below the range
+            below[i] = True
             continue
         while hi - lo > tol:
             mid = 0.5 * (lo + hi)
@@ -360,5 +382,7 @@ def crossing_diagram(*, alpha, dim=2, cold, target_temperature, dT, a2_hot, t_ma
         "a2_hot": a2_hot,
         "crossing_time": times,
         "boundary_a2_hot": boundary,
+        "boundary_below_range": below,
+        "boundary_note": "the smallest a2_hot with a crossing before t_max",
         "a2_steady": eng.a2_s,
     }

@@ -51,6 +51,10 @@ class SonineModel(eqx.Module):
     B: jax.Array
     zeta0_B: jax.Array
 
+    def drive_xi2(self, T_s):
+        """xi^2 of the drive with steady temperature T_s, Eq. (1.9): zeta0 (1 + 3 a2_s/16) T_s^(3/2)."""
+        return self.zeta0 * (1 + 3 * self.a2_s / 16) * T_s**1.5
+
     @staticmethod
     @float64
     def from_alpha(alpha, dim: int = 2, *, B="explicit", a2_s=None, dtype=None):

@@ -113,9 +113,7 @@ class SonineEngine(Engine):
         return self.T
 
     def set_drive(self, T_s):
-        # xi^2 = zeta0 (1 + 3 a2_s/16) T_s^(3/2), Eq. (1.9)
-        m = self.model
-        self.xi2 = m.zeta0 * (1 + 3 * m.a2_s / 16) * T_s**1.5 if T_s > 0 else 0.0
+        self.xi2 = self.model.drive_xi2(T_s) if T_s > 0 else 0.0  # (1.9)
 
     def begin_stage(self, stage, T_s, *, inserted, last):
         return {

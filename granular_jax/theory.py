@@ -19,6 +19,7 @@ __all__ = [
     "zeta0",
     "tau_of_t",
     "t_of_tau",
+    "t_of_tau_traced",
     "a2_steady",
     "a2_hcs",
     "steady_temperature",
@@ -70,6 +71,11 @@ def tau_of_t(t, T_s, alpha, dim: int = 2):
     import numpy as np
 
     return np.asarray(t) * float(zeta0(alpha, dim)) * np.sqrt(T_s) / 2
+
+
+def t_of_tau_traced(tau, T_s, zeta0):
+    """`t_of_tau` for traced values (inside jit or grad), given zeta_0 (e.g. a SonineModel's): (1.18)."""
+    return 2.0 * tau / (zeta0 * jnp.sqrt(T_s))
 
 
 @float64

@@ -6,7 +6,7 @@ the colder one arrive first?). The Sonine engine maps the crossing time over a g
 and Delta a2 = a2_hot - a2_cold (a2_cold = 0) and bisects the boundary; DSMC runs at a few points (N = 1000,
 2000 realisations per sample) say whether the crossing is seen there, with its time and bootstrap error.
 
-    python scripts/mpemba_diagram.py --out docs/results/mpemba       # ~5 min on 2 cores
+    python scripts/mpemba_diagram.py --out docs/results/mpemba       # ~2.5 min on 2 cores
     python scripts/mpemba_diagram.py --quick --out /tmp/mpemba        # a smoke run (seconds)
 """
 
@@ -103,8 +103,7 @@ def _plot(data, path):
         fig.colorbar(im, ax=ax, label="crossing time t (Sonine engine)")
         ax.plot(d["dT"], d["boundary_a2_hot"] - d["cold"][1], "k-", lw=1.5, label="boundary (Sonine)")
         for q in d["dsmc_points"]:
-            seen = q["dsmc_crossing_seen_fraction"]
-            face = "w" if seen < 0.05 else ("k" if seen > 0.95 else "0.6")
+            face = "k" if q["dsmc_crossing_time"] is not None else "w"  # the DSMC verdict at 4 sigma
             ax.plot(q["dT"], q["a2_hot"] - d["cold"][1], "o", mfc=face, mec="r", ms=9, mew=1.5)
             if q["dsmc_crossing_time"] is not None:
                 err = q["dsmc_crossing_time_err"]
@@ -120,7 +119,7 @@ def _plot(data, path):
         ax.legend(
             loc="lower right",
             fontsize=8,
-            title="DSMC points: filled = crossing in >95% of bootstrap\nsamples, open = in <5%, grey = between",
+            title="DSMC points: filled = crossing (4 sigma), open = none",
             title_fontsize=7,
         )
     fig.savefig(path, dpi=120)

@@ -15,6 +15,7 @@ import pytest
 
 from granular_jax import theory
 from granular_jax.mpemba import crossing_time, mpemba
+from granular_jax.programme import ProgrammeError
 
 # alpha = 0.3, d = 2, T1 = 1: the hot sample starts 3% hotter with a2 = 0.8, the cold one with a2 = -0.3
 # (a2_s = 0.065): a large direct effect, the curves cross at t ~ 0.09 (tau ~ 0.08 of the final drive)
@@ -83,6 +84,9 @@ def test_crossing_time_on_a_grid():
     assert crossing_time(t, d, 0 * d, err=np.full(6, 0.01))[0] == pytest.approx(3 + 0.002 / 0.052)
     assert crossing_time(t, d[:4], 0 * d[:4], err=np.full(4, 0.01))[0] is None
     assert crossing_time(t, d, 0 * d)[0] == pytest.approx(1 + 0.05 / 0.051)  # no errors: the first flip
+    # a first point within noise on the wrong side does not make a relaxation a crossing (start known: +1)
+    noisy = np.array([-0.002, 0.004, 0.02, 0.03, 0.02, 0.01])
+    assert crossing_time(t, noisy, 0 * noisy, err=np.full(6, 0.003), sigmas=4, start=1)[0] is None
 
 
 @pytest.mark.parametrize(
@@ -126,20 +130,35 @@ def test_cli_json_keys(capsys, tmp_path):
 
 @pytest.mark.slow
 def test_dsmc_crossing_agrees_with_the_sonine_engine():
-    """DSMC (N = 1000, 400 realisations per sample; ~50 s on 2 cores with its calibration) against the
-    first-Sonine ODEs at the point above, where the effect is large. Tolerance: 4 bootstrap standard errors of
-    the DSMC crossing (half its bootstrap 16-84% range, ~0.010 here) plus 10% of the Sonine one for the
-    first-Sonine truncation (a2 = 0.8 is far from the steady state that the linearised (1.14) describes;
-    measured: 0.0989 +- 0.0104 against 0.0935, seen in 100% of bootstrap samples)."""
+    """DSMC (N = 1000, 400 realisations per sample; ~25-50 s on 2 cores with its calibration) against the
+    first-Sonine ODEs at the point above, where the effect is large: within 4 bootstrap standard errors of
+    the DSMC crossing (half its bootstrap 16-84% range, ~0.010 here), so the first-Sonine truncation must be
+    below that (measured: 0.0989 +- 0.0104 against 0.0935)."""
     son = mpemba(alpha=ALPHA, hot=HOT, cold=COLD, target_temperature=T1, t_max=0.5, n_outputs=51)
     r = mpemba(
         alpha=ALPHA, hot=HOT, cold=COLD, target_temperature=T1, engine="dsmc", particles=1000, realisations=400,
         t_max=0.5, n_outputs=51, seed=3,
     )  # fmt: skip
     assert r.crossing_time is not None and r.crossing_time_err is not None
-    assert abs(r.crossing_time - son.crossing_time) < 4 * r.crossing_time_err + 0.1 * son.crossing_time
-    assert r.meta["crossing_seen_fraction"] > 0.9
-    # the initial states were sampled with the prescribed T and a2 (within 5 SE; a2 bias-corrected)
+    assert abs(r.crossing_time - son.crossing_time) < 4 * r.crossing_time_err
+    # the initial states were sampled with the prescribed T and a2: T within 5 SE once the centre of mass is
+    # removed ((N-1)/N), raw a2 within 5 SE plus its O(1/N) estimator bias (|bias| < 10/N here)
+    N = 1000
     for name, (T, a2) in (("hot", HOT), ("cold", COLD)):
-        assert abs(getattr(r, f"T_{name}")[0] - T) < 5 * getattr(r, f"T_{name}_err")[0]
-        assert abs(getattr(r, f"a2_{name}")[0] - a2) < 5 * getattr(r, f"a2_{name}_err")[0]
+        assert abs(getattr(r, f"T_{name}")[0] - T * (N - 1) / N) < 5 * getattr(r, f"T_{name}_err")[0]
+        assert abs(getattr(r, f"a2_{name}")[0] - a2) < 5 * getattr(r, f"a2_{name}_err")[0] + 10 / N
+
+
+def test_dsmc_refusals_before_any_work():
+    for kw, words in (({"realisations": 1}, "realisations must be >= 2"), ({"seed": -1}, "seed must be")):
+        with pytest.raises(ProgrammeError, match=words):
+            mpemba(alpha=ALPHA, hot=HOT, cold=COLD, target_temperature=T1, engine="dsmc", particles=16, **kw)
+
+
+def test_kovacs_result_needs_its_final_stage_in_tau():
+    """The Sonine engine runs any stage (the Mpemba relaxations report in t); the Kovacs result refuses."""
+    from granular_jax.kovacs import run_programme
+    from granular_jax.mpemba import relaxation_programme
+
+    with pytest.raises(ProgrammeError, match="final stage in tau"):
+        run_programme(relaxation_programme(1.5, 0.0, 1.0, 1.0, 5), alpha=0.3)

@@ -101,14 +101,14 @@ def test_the_public_api_wears_float64():
     an explicit list of those that compute nothing in JAX (or are kernels, traced inside an entry point)."""
     import inspect
 
-    from granular_jax import figures, fit, interpreter, kovacs, mpemba, sonine, sweep, theory
+    from granular_jax import figures, fit, interpreter, kovacs, mpemba, optimal_window, sonine, sweep, theory
     from granular_jax.dsmc import calibration, run
     from granular_jax.dsmc.bench import bench
     from granular_jax.dsmc.runner import Runner
     from granular_jax.sonine_engine import SonineEngine
 
     no_jax = {  # numpy/Python only, classes, constants, or kernels
-        "theory": {"ALPHA_C"},
+        "theory": {"ALPHA_C", "t_of_tau_traced"},  # t_of_tau_traced: a kernel, traced inside an entry point
         "sonine": {"SonineModel", "Tolerances", "physical_rhs", "rescaled_rhs"},
         "kovacs": {"check_alpha", "check_dim", "SUPPORTED_DIMS"},
         "fit": {"BFit", "default_window"},
@@ -118,9 +118,10 @@ def test_the_public_api_wears_float64():
         "figures": set(),
         "interpreter": {"settle_drive", "span_of"},  # host arithmetic on floats
         "mpemba": {"MpembaResult", "relaxation_programme", "crossing_time", "check_state", "default_t_max"},
+        "optimal_window": set(),
     }
     missing = []
-    for mod in (theory, sonine, kovacs, fit, sweep, figures, calibration, run, interpreter, mpemba):
+    for mod in (theory, sonine, kovacs, fit, sweep, figures, calibration, run, interpreter, mpemba, optimal_window):
         name = mod.__name__.rsplit(".", 1)[-1]
         for attr in mod.__all__:
             obj = getattr(mod, attr)

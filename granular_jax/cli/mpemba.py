@@ -8,8 +8,13 @@ __all__ = ["register"]
 
 
 def _mpemba(args):
-    from ..mpemba import mpemba
+    import os
 
+    from ..mpemba import mpemba
+    from .options import CLIError
+
+    if args.plot and not os.path.isdir(os.path.dirname(os.path.abspath(args.plot))):
+        raise CLIError(f"--plot: no directory for {args.plot}")  # said before a DSMC run, not after it
     res = mpemba(
         alpha=args.alpha,
         dim=args.dim,
@@ -29,7 +34,13 @@ def _mpemba(args):
     if args.plot:
         from ..plots import save_mpemba_plot
 
-        save_mpemba_plot(res, args.plot)
+        reference = None
+        if res.engine == "dsmc":  # the Sonine curves of the same two states beside the DSMC points
+            reference = mpemba(
+                alpha=args.alpha, dim=args.dim, hot=args.hot, cold=args.cold,
+                target_temperature=args.target_temperature, t_max=res.meta["t_max"], n_outputs=args.outputs,
+            )  # fmt: skip
+        save_mpemba_plot(res, args.plot, reference=reference)
         out["plot"] = args.plot
     return out
 
