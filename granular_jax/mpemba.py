@@ -143,12 +143,16 @@ def crossing_time(t, T_hot, T_cold, err=None, sigmas=3.0, start=None):
 
 def _sonine(eng, hot, cold, T1, t_max, n_outputs):
     recs = [run_stages(relaxation_programme(*s, T1, t_max, n_outputs), eng)[0] for s in (hot, cold)]
-    t = recs[0]["t"]
-    tc, k = crossing_time(t, recs[0]["T"], recs[1]["T"], start=1)
-    if tc is not None:
-        y_h, y_c = (recs[0]["T"][k], recs[0]["a2"][k]), (recs[1]["T"][k], recs[1]["a2"][k])
-        tc = _refine(eng, T1, y_h, y_c, t[k], t[k + 1])
-    return t, recs, tc
+    return recs[0]["t"], recs, _sonine_crossing(eng, T1, *recs)
+
+
+def _sonine_crossing(eng, T1, rh, rc):
+    """The crossing of two Sonine records on one grid: bracketed on the grid, bisected on the ODE; or None."""
+    tc, k = crossing_time(rc["t"], rh["T"], rc["T"], start=1)
+    if tc is None:
+        return None
+    y_h, y_c = (rh["T"][k], rh["a2"][k]), (rc["T"][k], rc["a2"][k])
+    return _refine(eng, T1, y_h, y_c, rc["t"][k], rc["t"][k + 1])
 
 
 def _refine(eng, T1, y_hot, y_cold, t0, t1, iters=60):
@@ -351,10 +355,8 @@ def crossing_diagram(*, alpha, dim=2, cold, target_temperature, dT, a2_hot, t_ma
     def cross(dt, a2):
         hot = check_state("hot", (cold[0] + dt, a2), eng.dim)
         rh = run_stages(relaxation_programme(*hot, T1, t_max, n_outputs), eng)[0]
-        tc, k = crossing_time(rc["t"], rh["T"], rc["T"], start=1)
-        if tc is None:
-            return math.nan
-        return _refine(eng, T1, (rh["T"][k], rh["a2"][k]), (rc["T"][k], rc["a2"][k]), rc["t"][k], rc["t"][k + 1])
+        tc = _sonine_crossing(eng, T1, rh, rc)
+        return math.nan if tc is None else tc
 
     times = np.array([[cross(dt, a2) for a2 in a2_hot] for dt in dT])
     boundary = np.full(dT.size, math.nan)  # NaN: no crossing in the range, or already at its lowest a2
