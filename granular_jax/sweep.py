@@ -64,8 +64,8 @@ class SweepSpec:
     calibration_tau: float | None = None
 
     def __post_init__(self):
-        if self.engine not in ("theory", "sonine", "dsmc"):
-            raise SweepError(f"engine must be theory, sonine or dsmc, got {self.engine!r}")
+        if self.engine not in ENGINES:
+            raise SweepError(f"engine must be {', '.join(ENGINES)}, got {self.engine!r}")
         if (self.tau_ws is None) == (self.temperature_changes is None):
             raise SweepError("give exactly one of tau-w or temperature-change values")
         if self.engine == "dsmc" and (min(self.particles) < 2 or min(self.realisations) < 1):
@@ -118,6 +118,33 @@ def _json_safe(x):
     return to_json_value(x, nonfinite="string")
 
 
+def _run_deterministic(prog, point):
+    from .kovacs import run_programme
+
+    return run_programme(prog, alpha=point["alpha"], dim=point["dim"], engine=point["engine"])
+
+
+def _run_dsmc(prog, point):
+    from . import dsmc
+
+    return dsmc.run_programme(
+        prog,
+        alpha=point["alpha"],
+        dim=point["dim"],
+        particles=point["particles"],
+        realisations=point["realisations"],
+        key_seed=point["seed"],
+        dtype=point["dtype"],
+        calibration_realisations=point.get("calibration_realisations"),
+        calibration_tau=point.get("calibration_tau"),
+        progress=False,
+    )
+
+
+# the one place where a sweep's engine name picks how a point is run: (programme, point) -> KovacsResult
+ENGINES = {"theory": _run_deterministic, "sonine": _run_deterministic, "dsmc": _run_dsmc}
+
+
 def point_id(point: dict) -> str:
     return hashlib.sha1(json.dumps(_json_safe(point), sort_keys=True).encode()).hexdigest()[:16]
 
@@ -126,7 +153,6 @@ def point_id(point: dict) -> str:
 def evaluate_point(point: dict) -> dict:
     """Run one point; never raises: an error is returned as {"status": "error", ...}."""
     try:
-        from .kovacs import run_programme
         from .programme import kovacs_programme
 
         kw = (
@@ -137,23 +163,7 @@ def evaluate_point(point: dict) -> dict:
         prog = kovacs_programme(
             point["protocol"], point["temperature_ratio"], tau_max=point["tau_max"], n_outputs=point["outputs"], **kw
         )
-        if point["engine"] == "dsmc":
-            from . import dsmc
-
-            res = dsmc.run_programme(
-                prog,
-                alpha=point["alpha"],
-                dim=point["dim"],
-                particles=point["particles"],
-                realisations=point["realisations"],
-                key_seed=point["seed"],
-                dtype=point["dtype"],
-                calibration_realisations=point.get("calibration_realisations"),
-                calibration_tau=point.get("calibration_tau"),
-                progress=False,
-            )
-        else:
-            res = run_programme(prog, alpha=point["alpha"], dim=point["dim"], engine=point["engine"])
+        res = ENGINES[point["engine"]](prog, point)
         out = {"status": "ok", "result": res.to_dict(), "programme": prog.to_dict()}
     except Exception as e:  # recorded, not raised: one bad point must not stop the sweep
         out = {

@@ -37,7 +37,6 @@ from ..measurements import BenchResult
 from ..precision import float64
 from .collisions import beta1
 from .runner import Runner
-from .validate import check_settings
 
 __all__ = ["bench"]
 
@@ -87,24 +86,8 @@ def bench(
     sized to the cache, K from N).
     Returns a `BenchResult` (fields: the module docstring and the type's).
     """
-    alpha = check_settings(
-        alpha=alpha, dim=dim, particles=particles, realisations=realisations, dtype=dtype, scheme=scheme
-    )
-    if alpha >= 1:
-        raise ValueError("alpha must be < 1 for a heated steady state (an elastic driven gas heats forever)")
-    for name, x in (("collisions", collisions), ("dtau", dtau)):
-        if not (x > 0 and math.isfinite(x)):
-            raise ValueError(f"{name} must be > 0, got {x}")
-    if not (relax_collisions >= 0 and math.isfinite(relax_collisions)):
-        raise ValueError(f"relax-collisions must be >= 0, got {relax_collisions}")
-    Ts = float(theory.steady_temperature(1.0, alpha, dim))
-    # collision frequency beta1 <|g|> of a Maxwellian at T_s (<|g|> = 2 sqrt(T) Gamma((d+1)/2) / Gamma(d/2))
-    nu = beta1(dim) * 2 * math.sqrt(Ts) * math.gamma((dim + 1) / 2) / math.gamma(dim / 2)
-    t_of_tau = float(theory.t_of_tau(1.0, Ts, alpha, dim))  # t per unit tau, (1.18)
-    dt_out = dtau * t_of_tau
-
     t_build = time.perf_counter()
-    r = Runner(
+    r = Runner(  # the engine's construction checks alpha, dim, N, R, dtype and scheme, once
         alpha=alpha,
         dim=dim,
         particles=particles,
@@ -118,6 +101,20 @@ def bench(
         group_size=group_size,
         candidates_per_step=candidates_per_step,
     )
+    alpha = r.alpha
+    if alpha >= 1:
+        raise ValueError("alpha must be < 1 for a heated steady state (an elastic driven gas heats forever)")
+    for name, x in (("collisions", collisions), ("dtau", dtau)):
+        if not (x > 0 and math.isfinite(x)):
+            raise ValueError(f"{name} must be > 0, got {x}")
+    if not (relax_collisions >= 0 and math.isfinite(relax_collisions)):
+        raise ValueError(f"relax-collisions must be >= 0, got {relax_collisions}")
+    Ts = float(theory.steady_temperature(1.0, alpha, dim))
+    # collision frequency beta1 <|g|> of a Maxwellian at T_s (<|g|> = 2 sqrt(T) Gamma((d+1)/2) / Gamma(d/2))
+    nu = beta1(dim) * 2 * math.sqrt(Ts) * math.gamma((dim + 1) / 2) / math.gamma(dim / 2)
+    t_of_tau = float(theory.t_of_tau(1.0, Ts, alpha, dim))  # t per unit tau, (1.18)
+    dt_out = dtau * t_of_tau
+
     r.init_velocities("maxwellian", T=Ts)
     r.set_drive(1.0)
     r.start_stage()

@@ -81,20 +81,25 @@ def steady_series(
     chunk=20000,
     progress=None,
     kick_every=None,
+    runner=None,
 ):
-    """Per-realisation time series of T (in units of T_s(xi=1) of (1.11)) and a2 in the steady state at xi = 1."""
-    r = Runner(
-        alpha=alpha,
-        dim=dim,
-        particles=particles,
-        realisations=realisations,
-        seed=seed,
-        dtype=dtype,
-        scheme=scheme,
-        chunk=chunk,
-        progress=progress,
-        kick_every=kick_every,
-    )
+    """Per-realisation time series of T (in units of T_s(xi=1) of (1.11)) and a2 in the steady state at xi = 1.
+
+    `runner`: a `Runner` built with these settings (its construction checked them), or None to build one."""
+    r = runner
+    if r is None:
+        r = Runner(
+            alpha=alpha,
+            dim=dim,
+            particles=particles,
+            realisations=realisations,
+            seed=seed,
+            dtype=dtype,
+            scheme=scheme,
+            chunk=chunk,
+            progress=progress,
+            kick_every=kick_every,
+        )
     Ts_th = float(theory.steady_temperature(1.0, float(alpha), dim))
     t_of_tau = float(theory.t_of_tau(1.0, Ts_th, float(alpha), dim))  # t per unit tau, (1.18)
     r.init_velocities("maxwellian", T=Ts_th)

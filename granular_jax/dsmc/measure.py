@@ -18,7 +18,6 @@ from ..precision import float64
 from . import observables as obs
 from .calibration import progress_bar
 from .runner import Runner
-from .validate import check_settings
 
 __all__ = ["steady", "cool"]
 
@@ -43,9 +42,20 @@ def steady(
     """Heated steady state: a2, a2_err, T, T_err with T in units of T_s of (1.11) (measured over `tau`
     after `relax_tau` of relaxation, both in the rescaled time (1.18)); also the bias-corrected a2 and theory.
     Returns a `SteadyResult`."""
-    alpha = check_settings(
-        alpha=alpha, dim=dim, particles=particles, realisations=realisations, dtype=dtype, scheme=scheme
+    t0 = time.perf_counter()
+    r = Runner(  # the engine's construction checks alpha, dim, N, R, dtype and scheme, once
+        alpha=alpha,
+        dim=dim,
+        particles=particles,
+        realisations=realisations,
+        seed=seed,
+        dtype=dtype,
+        scheme=scheme,
+        chunk=chunk,
+        progress=progress,
+        kick_every=kick_every,
     )
+    alpha = r.alpha
     if alpha >= 1:
         raise ValueError("alpha must be < 1 for a heated steady state (an elastic driven gas heats forever)")
     for name, x in (("tau", tau), ("relax-tau", relax_tau)):
@@ -53,7 +63,6 @@ def steady(
             raise ValueError(f"{name} must be > 0, got {x}")
     from .calibration import steady_series
 
-    t0 = time.perf_counter()
     T, a2, Ts_th, r = steady_series(
         alpha=alpha,
         dim=dim,
@@ -68,6 +77,7 @@ def steady(
         progress=progress,
         chunk=chunk,
         kick_every=kick_every,
+        runner=r,
     )
     Tm, Te = obs.mean_err(T.mean(axis=1))
     am, ae = obs.mean_err(a2.mean(axis=1))
@@ -123,15 +133,8 @@ def cool(
     accepted collisions (T the logarithmic mean over each output interval); `a2` and the first-Sonine
     form (1 - alpha^2)/d (1 + 3 a2/16)/(1 - a2/16) with the bias-corrected a2. Returns a `CoolingResult`.
     """
-    alpha = check_settings(alpha=alpha, dim=dim, particles=particles, realisations=realisations, dtype=dtype)
-    if alpha >= 1:
-        raise ValueError("alpha must be < 1 for free cooling (an elastic gas does not cool)")
-    lam = (1 - alpha**2) / dim  # approximate -dlnT/ds
-    s_relax = 10.0 / (1 - alpha**2) if s_relax is None else float(s_relax)
-    s_measure = 10.0 / (1 - alpha**2) if s_measure is None else float(s_measure)
-    z0 = float(theory.zeta0(alpha, dim))
     t0 = time.perf_counter()
-    r = Runner(
+    r = Runner(  # the engine's construction checks alpha, dim, N, R and dtype, once
         alpha=alpha,
         dim=dim,
         particles=particles,
@@ -141,6 +144,13 @@ def cool(
         chunk=chunk,
         progress=progress,
     )
+    alpha = r.alpha
+    if alpha >= 1:
+        raise ValueError("alpha must be < 1 for free cooling (an elastic gas does not cool)")
+    lam = (1 - alpha**2) / dim  # approximate -dlnT/ds
+    s_relax = 10.0 / (1 - alpha**2) if s_relax is None else float(s_relax)
+    s_measure = 10.0 / (1 - alpha**2) if s_measure is None else float(s_measure)
+    z0 = float(theory.zeta0(alpha, dim))
     r.init_velocities("maxwellian", T=1.0)
     r.set_drive(0.0)
     r.start_stage()
