@@ -108,6 +108,20 @@ def default_t_max(target_temperature, alpha, dim):
     return float(theory.t_of_tau(4.0, target_temperature, alpha, dim))
 
 
+def _target(target_temperature) -> float:
+    T1 = float(target_temperature)
+    if not (T1 > 0 and math.isfinite(T1)):
+        raise ProgrammeError(f"target-temperature must be in (0, inf), got {target_temperature}")
+    return T1
+
+
+def _t_max(t_max, T1, alpha, dim) -> float:
+    t_max = default_t_max(T1, alpha, dim) if t_max is None else float(t_max)
+    if not (t_max > 0 and math.isfinite(t_max)):
+        raise ProgrammeError(f"t-max must be in (0, inf), got {t_max}")
+    return t_max
+
+
 def relaxation_programme(T, a2, target_temperature, t_max, n_outputs=201) -> Programme:
     """From (T, a2), the drive of steady temperature T1 for `t_max`, outputs evenly spaced in t from 0."""
     outputs = tuple(np.linspace(0.0, t_max, n_outputs))
@@ -296,9 +310,7 @@ def mpemba(
     hot, cold = check_state("hot", hot, dim), check_state("cold", cold, dim)
     if not hot[0] > cold[0]:
         raise ProgrammeError(f"hot must be hotter than cold: T_hot = {hot[0]} <= T_cold = {cold[0]}")
-    T1 = float(target_temperature)
-    if not (T1 > 0 and math.isfinite(T1)):
-        raise ProgrammeError(f"target-temperature must be in (0, inf), got {target_temperature}")
+    T1 = _target(target_temperature)
     if int(n_outputs) != n_outputs or n_outputs < 3:
         raise ProgrammeError(f"outputs must be an integer >= 3, got {n_outputs}")
     n_outputs = int(n_outputs)
@@ -311,9 +323,7 @@ def mpemba(
     }
     if engine == "sonine":
         eng = SonineEngine(alpha=alpha, dim=dim)
-        t_max = default_t_max(T1, eng.alpha, dim) if t_max is None else float(t_max)
-        if not (t_max > 0 and math.isfinite(t_max)):
-            raise ProgrammeError(f"t-max must be in (0, inf), got {t_max}")
+        t_max = _t_max(t_max, T1, eng.alpha, dim)
         t, (rh, rc), tc = _sonine(eng, hot, cold, T1, t_max, n_outputs)
         meta.update(alpha=eng.alpha, dim=dim, a2_steady=eng.a2_s, B=eng.B, t_max=t_max)
         return MpembaResult(
@@ -322,9 +332,7 @@ def mpemba(
         )  # fmt: skip
     runners = _dsmc_runners(alpha, dim, particles, realisations, seed, dtype, progress)
     alpha = runners[0].alpha
-    t_max = default_t_max(T1, alpha, dim) if t_max is None else float(t_max)
-    if not (t_max > 0 and math.isfinite(t_max)):
-        raise ProgrammeError(f"t-max must be in (0, inf), got {t_max}")
+    t_max = _t_max(t_max, T1, alpha, dim)
     t, out, tc, extra = _dsmc(runners, hot, cold, T1, t_max, n_outputs, seed=seed, n_boot=n_boot)
     meta.update(alpha=alpha, dim=dim, t_max=t_max, **{k: v for k, v in extra.items() if k != "crossing_time_err"})
     meta["crossing_time_err"] = extra["crossing_time_err"]  # null in the JSON where there is no crossing
@@ -341,12 +349,8 @@ def crossing_diagram(*, alpha, dim=2, cold, target_temperature, dT, a2_hot, t_ma
     (NaN if none in the range of `a2_hot`). Returns a dict of numpy arrays and the settings."""
     eng = SonineEngine(alpha=alpha, dim=dim)
     cold = check_state("cold", cold, eng.dim)
-    T1 = float(target_temperature)
-    if not (T1 > 0 and math.isfinite(T1)):
-        raise ProgrammeError(f"target-temperature must be in (0, inf), got {target_temperature}")
-    t_max = default_t_max(T1, eng.alpha, eng.dim) if t_max is None else float(t_max)
-    if not (t_max > 0 and math.isfinite(t_max)):
-        raise ProgrammeError(f"t-max must be in (0, inf), got {t_max}")
+    T1 = _target(target_temperature)
+    t_max = _t_max(t_max, T1, eng.alpha, eng.dim)
     dT, a2_hot = np.asarray(dT, float), np.sort(np.asarray(a2_hot, float))
     if not np.all(dT > 0):
         raise ProgrammeError("dT must be > 0 (the hot sample is the hotter one)")

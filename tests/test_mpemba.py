@@ -142,11 +142,15 @@ def test_dsmc_crossing_agrees_with_the_sonine_engine():
     assert r.crossing_time is not None and r.crossing_time_err is not None
     assert abs(r.crossing_time - son.crossing_time) < 4 * r.crossing_time_err
     # the initial states were sampled with the prescribed T and a2: T within 5 SE once the centre of mass is
-    # removed ((N-1)/N), raw a2 within 5 SE plus its O(1/N) estimator bias (|bias| < 10/N here)
+    # removed ((N-1)/N), raw a2 within 5 SE plus the estimator's O(1/N) bias, -(2 + (d+12) a2)/(dN)
+    # (observables.a2_bias: 6.6/N at a2 = 0.8, where a sampled state measures about 3.7/N)
+    from granular_jax.dsmc.observables import a2_bias
+
     N = 1000
     for name, (T, a2) in (("hot", HOT), ("cold", COLD)):
         assert abs(getattr(r, f"T_{name}")[0] - T * (N - 1) / N) < 5 * getattr(r, f"T_{name}_err")[0]
-        assert abs(getattr(r, f"a2_{name}")[0] - a2) < 5 * getattr(r, f"a2_{name}_err")[0] + 10 / N
+        bias = abs(float(a2_bias(a2, 2, N)))
+        assert abs(getattr(r, f"a2_{name}")[0] - a2) < 5 * getattr(r, f"a2_{name}_err")[0] + bias
 
 
 def test_dsmc_refusals_before_any_work():

@@ -66,42 +66,11 @@ def _key(**kw):
     return json.dumps(kw, sort_keys=True)
 
 
-def steady_series(
-    *,
-    alpha,
-    dim,
-    particles,
-    realisations,
-    seed,
-    dtype,
-    scheme,
-    tau,
-    relax_tau,
-    dtau,
-    chunk=20000,
-    progress=None,
-    kick_every=None,
-    runner=None,
-):
-    """Per-realisation time series of T (in units of T_s(xi=1) of (1.11)) and a2 in the steady state at xi = 1.
-
-    `runner`: a `Runner` built with these settings (its construction checked them), or None to build one."""
-    r = runner
-    if r is None:
-        r = Runner(
-            alpha=alpha,
-            dim=dim,
-            particles=particles,
-            realisations=realisations,
-            seed=seed,
-            dtype=dtype,
-            scheme=scheme,
-            chunk=chunk,
-            progress=progress,
-            kick_every=kick_every,
-        )
-    Ts_th = float(theory.steady_temperature(1.0, float(alpha), dim))
-    t_of_tau = float(theory.t_of_tau(1.0, Ts_th, float(alpha), dim))  # t per unit tau, (1.18)
+def steady_series(r: Runner, *, tau, relax_tau, dtau):
+    """Per-realisation time series of T (in units of T_s(xi=1) of (1.11)) and a2 in the steady state at xi = 1,
+    sampled on the runner `r` (fresh: its construction checked the settings)."""
+    Ts_th = float(theory.steady_temperature(1.0, r.alpha, r.dim))
+    t_of_tau = float(theory.t_of_tau(1.0, Ts_th, r.alpha, r.dim))  # t per unit tau, (1.18)
     r.init_velocities("maxwellian", T=Ts_th)
     r.set_drive(1.0)
     r.start_stage()
@@ -217,7 +186,7 @@ def calibrate(
                 return Calibration.from_mapping(hit)
         except (OSError, ValueError):
             pass
-    T, a2, Ts_th, run = steady_series(
+    runner = Runner(
         alpha=alpha,
         dim=dim,
         particles=particles,
@@ -225,12 +194,10 @@ def calibrate(
         seed=CALIBRATION_SEED,
         dtype=dtype,
         scheme=scheme,
-        tau=p["tau"],
-        relax_tau=p["relax_tau"],
-        dtau=p["dtau"],
         progress=progress,
         kick_every=kick_every if scheme == "kicks" else None,
     )
+    T, a2, Ts_th, run = steady_series(runner, tau=p["tau"], relax_tau=p["relax_tau"], dtau=p["dtau"])
     if run.interrupted:  # a shorter calibration than its settings say must never be cached or used
         raise KeyboardInterrupt
     Tr = T.mean(axis=1) * Ts_th  # physical T_s(xi = 1) per realisation = c

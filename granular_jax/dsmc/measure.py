@@ -63,22 +63,7 @@ def steady(
             raise ValueError(f"{name} must be > 0, got {x}")
     from .calibration import steady_series
 
-    T, a2, Ts_th, r = steady_series(
-        alpha=alpha,
-        dim=dim,
-        particles=particles,
-        realisations=realisations,
-        seed=seed,
-        dtype=dtype,
-        scheme=scheme,
-        tau=tau,
-        relax_tau=relax_tau,
-        dtau=dtau,
-        progress=progress,
-        chunk=chunk,
-        kick_every=kick_every,
-        runner=r,
-    )
+    T, a2, Ts_th, r = steady_series(r, tau=tau, relax_tau=relax_tau, dtau=dtau)
     Tm, Te = obs.mean_err(T.mean(axis=1))
     am, ae = obs.mean_err(a2.mean(axis=1))
     if r.interrupted:  # Ctrl-C during sampling: the outputs taken so far, flagged
