@@ -23,7 +23,23 @@ Several saved runs of the same settings (different seeds) can be pooled into
 one ensemble (`decay_from_saved_runs`): the fit then sees all realisations.
 
 The exponential (2.8b), a2 - a2_s = (a2_ini - a2_s) e^{-4 B tau}, is fitted as
-a cross-check.
+a cross-check (`B_exponential`, `fit_exponential`: points cut on their own value,
+weights from them, independent-points error; unchanged).
+
+Two estimators of B (`method=`), side by side:
+
+- "ode" (the default): the B parameter of (1.17) fitted as above. Weighted by
+  1/SE^2 it is dominated by the early points, so it is an early-time rate.
+- "log-slope": the paper's B_DSMC, -1/4 of the linear slope of
+  ln[(a2 - a2_s)/(a2(t_w) - a2_s)] over the window (Fig. 4's inset, (2.8b);
+  `granular_jax.log_slope`): `fit_exponential` done properly (bias-corrected
+  logarithm, cut and weights from the fitted line, bootstrap error, either sign
+  of a2 - a2_s). It needs a measured a2_s; where ln|a2 - a2_s| is curved (the
+  coupling of Sec. V) it differs from the ODE's B and depends on a2_s, the
+  window and the weighting: its `systematics` say by how much.
+
+`B`, `B_err` are the chosen method's; `B_ode`, `B_ode_err` the ODE fit's always;
+the ODE fit's other outputs (a2_steady_fit, chi2_dof, ...) keep their meaning.
 """
 
 from __future__ import annotations
@@ -37,12 +53,14 @@ import jax.numpy as jnp
 import numpy as np
 import optimistix as optx
 
+from . import log_slope as _ls
 from . import theory
 from .dsmc import io as _io
 from .precision import float64
 from .sonine import SonineModel, Tolerances, solve_rescaled
 
 __all__ = [
+    "METHODS",
     "BFit",
     "fit_B",
     "fit_B_saved_run",
@@ -66,6 +84,7 @@ def default_window(B_guess: float) -> tuple[float, float]:
 
 
 FIT_TOL = Tolerances(rtol=1e-9, atol=1e-13)
+METHODS = ("ode", "log-slope")
 
 
 @float64
@@ -128,7 +147,10 @@ def _solve_batch(params0, tau, a2, err, a2_ini, fit_a2_ini: bool, a2s_fixed=None
 
 @dataclass
 class BFit:
-    """Result of `fit_B`. `B_err` is the bootstrap error where per-realisation data were given."""
+    """Result of `fit_B`. `B`, `B_err`, `error_method` are the chosen `method`'s (`B_ode`, `B_ode_err`,
+    `B_ode_error_method` the ODE fit's); `B_err` is the bootstrap error where per-realisation data were
+    given. `a2_steady_used`: the a2_s the reported B used. `log_slope`, `local_slope`: the log-slope's
+    details (method "log-slope"). The other fields are the ODE fit's."""
 
     B: float
     B_err: float
@@ -143,6 +165,13 @@ class BFit:
     B_exponential: float | None = None
     B_exponential_err: float | None = None
     n_points: int = 0
+    method: str = "ode"
+    B_ode: float | None = None
+    B_ode_err: float | None = None
+    B_ode_error_method: str | None = None
+    a2_steady_used: float | None = None
+    log_slope: _ls.LogSlopeFit | None = None
+    local_slope: _ls.LocalSlope | None = None
     meta: dict = field(default_factory=dict)
 
     def to_dict(self):
@@ -163,6 +192,13 @@ class BFit:
                 "B_exponential": self.B_exponential,
                 "B_exponential_err": self.B_exponential_err,
                 "n_points": self.n_points,
+                "method": self.method,
+                "a2_steady_used": self.a2_steady_used,
+                "B_ode": self.B_ode,
+                "B_ode_err": self.B_ode_err,
+                "B_ode_error_method": self.B_ode_error_method,
+                "log_slope": None if self.log_slope is None else self.log_slope.to_dict(),
+                "local_slope": None if self.local_slope is None else self.local_slope.to_dict(),
                 **self.meta,
             }
         )
@@ -207,16 +243,7 @@ def _jacobian_errors(params, tau, a2, err, a2_ini, fit_a2_ini, curve_cov=None, a
     return np.sqrt(np.diag(cov))
 
 
-def _resample_moments(R, idx):
-    """Mean and standard error of each bootstrap resample R[idx[b]] without building the
-    (resamples, realisations, K) array: by the multiplicities of each realisation (a matrix product)."""
-    M = R.shape[0]
-    counts = np.stack([np.bincount(i, minlength=M) for i in idx]).astype(float)  # (n_bootstrap, M)
-    Rc = R - R.mean(0)  # centred: the second moment below then loses no digits
-    m1 = counts @ Rc / M
-    m2 = counts @ (Rc * Rc) / M
-    var = (m2 - m1**2) * M / (M - 1)
-    return m1 + R.mean(0), np.sqrt(np.maximum(var, 0.0)) / math.sqrt(M)
+_resample_moments = _ls.resample_moments  # one bootstrap for both estimators
 
 
 @float64
@@ -234,8 +261,10 @@ def fit_B(
     seed: int = 0,
     a2_steady: float | None = None,
     a2_steady_err: float = 0.0,
+    method: str = "ode",
 ) -> BFit:
-    """Fit B and a2_s (or B alone, with a2_s fixed) to an a2(tau) decay after t_w.
+    """Fit B and a2_s (or B alone, with a2_s fixed) to an a2(tau) decay after t_w: Eq. (1.17), or the
+    log-slope of (2.8b) beside it.
 
     **Arguments:**
 
@@ -249,7 +278,14 @@ def fit_B(
     - `n_bootstrap`, `seed`: resamples of the realisations for the error bar.
     - `a2_steady`, `a2_steady_err`: fix a2_s to this measured value (default: fit it) and
       propagate its standard error; the result's `a2_steady_fit` is then this value.
+    - `method`: "ode" (B of (1.17), the default) or "log-slope" (`log_slope.log_slope_B` at its
+      defaults on the same window, with its systematics and the local slope B_eff(tau); needs
+      `a2_steady`). The ODE fit runs in both cases (`B_ode`).
     """
+    if method not in METHODS:
+        raise ValueError(f"method must be one of {METHODS}, got {method!r}")
+    if method == "log-slope" and a2_steady is None:
+        raise ValueError("method='log-slope' needs a measured a2_steady (the log-slope does not fit a2_s)")
     tau = np.asarray(tau, float)
     if tau.ndim != 1 or len(tau) < 4 or np.any(np.diff(tau) <= 0):
         raise ValueError("tau must be a strictly increasing 1-d array of at least 4 times")
@@ -283,6 +319,10 @@ def fit_B(
     if window is None:
         window = default_window(B0)
     lo, hi = float(window[0]), float(window[1])
+    if not lo < hi:
+        raise ValueError(f"window must have tau_lo < tau_hi, got {tuple(window)}")
+    if lo > tau[-1] or hi < tau[0]:
+        raise ValueError(f"window {tuple(window)} lies outside the data (tau in [{tau[0]:g}, {tau[-1]:g}])")
     sel = (tau >= lo) & (tau <= hi)
     if sel.sum() < 4:
         raise ValueError(f"window {window} holds fewer than 4 points")
@@ -328,10 +368,10 @@ def fit_B(
     )
     a2s_val = float(a2_steady) if fixed else float(params[1])
 
-    B_err, method = float(jac_err[0]), "jacobian (independent points)"
+    B_err, err_method = float(jac_err[0]), "jacobian (independent points)"
     a2s_err = float(a2_steady_err) if fixed else float(jac_err[1])
     if R is not None:
-        method = "jacobian (full covariance)"
+        err_method = "jacobian (full covariance)"
     if R is not None and n_bootstrap > 0:
         rng = np.random.default_rng(seed)
         M = R.shape[0]
@@ -350,12 +390,31 @@ def fit_B(
             B_err = float(boots[:, 0].std(ddof=1))
             if not fixed:
                 a2s_err = float(boots[:, 1].std(ddof=1))
-            method = f"bootstrap over realisations ({len(boots)} resamples)"
+            err_method = f"bootstrap over realisations ({len(boots)} resamples)"
 
     Bx, Bx_err = fit_exponential(tau[sel], a2[sel], a2_err[sel], a2s_val, a2_ini)
+    B_out, B_out_err, out_method, ls_fit, local = float(params[0]), B_err, err_method, None, None
+    if method == "log-slope":
+        common = dict(a2_steady=a2s_val, a2_steady_err=float(a2_steady_err), alpha=alpha, dim=dim, seed=seed)
+        ls_fit = _ls.log_slope_B(
+            tau,
+            per_realisation=R,
+            a2=None if R is not None else a2,
+            a2_err=None if R is not None else a2_err,
+            window=(lo, hi),
+            n_bootstrap=n_bootstrap,
+            systematics=True,
+            **common,
+        )
+        B_out, B_out_err, out_method = ls_fit.B, ls_fit.B_err, ls_fit.error_method
+        if R is not None:
+            try:
+                local = _ls.local_slope_B(tau, R, n_bootstrap=n_bootstrap, **common)
+            except ValueError:  # a decay shorter than one window of the local slope: B stands without it
+                local = None
     return BFit(
-        B=float(params[0]),
-        B_err=B_err,
+        B=B_out,
+        B_err=B_out_err,
         a2_steady_fit=a2s_val,
         a2_steady_fit_err=a2s_err,
         chi2_dof=chi2_dof,
@@ -363,10 +422,17 @@ def fit_B(
         a2_steady_fixed=fixed,
         A2_ini_fit=(float(params[i_a0]) / a2s_val) if fit_a2_ini and a2s_val != 0 else None,
         B_err_jacobian=float(jac_err[0]),
-        error_method=method,
+        error_method=out_method,
         B_exponential=Bx,
         B_exponential_err=Bx_err,
         n_points=n_pts,
+        method=method,
+        B_ode=float(params[0]),
+        B_ode_err=B_err,
+        B_ode_error_method=err_method,
+        a2_steady_used=a2s_val,
+        log_slope=ls_fit,
+        local_slope=local,
     )
 
 
@@ -382,7 +448,11 @@ def fit_B_saved_run(path, *, a2_steady=None, a2_steady_err=None, **kw) -> BFit:
     `path` may be a list of runs of the same experiment with different seeds (pooled, see
     `decay_from_saved_runs`). `a2_steady`: None (fit it), "calibration" (fix it to the steady a2
     that the run's calibration measured, with its error), or a number (with `a2_steady_err`, default 0).
+    With `method="log-slope"` None means "calibration" (the log-slope's default a2_s, used by the ODE
+    fit beside it too, so that both estimators see one a2_s).
     """
+    if kw.get("method") == "log-slope" and a2_steady is None:
+        a2_steady = "calibration"
     d = _io.kurtosis_decay(path)
     source = "fitted"
     if isinstance(a2_steady, str):

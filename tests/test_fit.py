@@ -134,6 +134,41 @@ def test_fixed_a2s_error_is_propagated_with_its_sensitivity():
     assert b1.B_err > b0.B_err
 
 
+def test_log_slope_method_reports_the_log_slope_beside_the_ode_fit():
+    from granular_jax.log_slope import log_slope_B
+
+    R = synthetic(0, rho=0.0)
+    # the shapes of test_fixed_a2s_recovers_B_and_shrinks_its_error: its compiled fit is reused
+    kw = dict(per_realisation=R, alpha=0.3, window=(0.0, 0.5), n_bootstrap=60, seed=0, a2_steady=A2S_TRUE)
+    f = fit.fit_B(TAU, **kw, method="log-slope")
+    ode = fit.fit_B(TAU, **{**kw, "n_bootstrap": 0})  # the same ODE fit, without its bootstrap (cheaper)
+    direct = log_slope_B(TAU, R, a2_steady=A2S_TRUE, alpha=0.3, window=(0.0, 0.5), n_bootstrap=60, seed=0)
+    assert (ode.method, f.method) == ("ode", "log-slope")
+    # B, B_err (and their error method) are the chosen method's; the ODE fit's stay beside them
+    assert (f.B, f.B_err, f.error_method) == (direct.B, direct.B_err, direct.error_method)
+    assert (ode.B_ode, ode.B_ode_err) == (ode.B, ode.B_err) and f.B_ode == ode.B
+    assert f.B_ode_error_method.startswith("bootstrap") and f.B_ode_err > 0
+    assert f.a2_steady_used == ode.a2_steady_used == A2S_TRUE
+    # the old keys keep their meaning: the ODE fit's chi2, a2_s, Jacobian error; B_exponential the (2.8b) check
+    for k in ("chi2_dof", "a2_steady_fit", "B_err_jacobian", "B_exponential", "B_exponential_err", "n_points"):
+        assert getattr(f, k) == getattr(ode, k), k
+    d = f.to_dict()
+    assert d["log_slope"]["B"] == f.B and set(d["log_slope"]["systematics"]) == {"B", "a2_steady", "window", "weights"}
+    assert len(d["local_slope"]["B_eff"]) == len(d["local_slope"]["tau"]) > 0
+    assert ode.to_dict()["log_slope"] is None and ode.to_dict()["local_slope"] is None
+
+
+def test_method_bad_input():
+    with pytest.raises(ValueError, match="method must be one of"):
+        fit.fit_B(TAU, np.ones_like(TAU), np.ones_like(TAU), method="slope")
+    with pytest.raises(ValueError, match="needs a measured a2_steady"):
+        fit.fit_B(TAU, np.ones_like(TAU), np.ones_like(TAU), method="log-slope")
+    with pytest.raises(ValueError, match="tau_lo < tau_hi"):
+        fit.fit_B(TAU, np.ones_like(TAU), np.ones_like(TAU), window=(0.5, 0.5))
+    with pytest.raises(ValueError, match="outside the data"):
+        fit.fit_B(TAU, np.ones_like(TAU), np.ones_like(TAU), window=(1.5, 2.0))
+
+
 @pytest.mark.slow  # its own compilation (a2_ini free with a2_s fixed): ~10 s
 def test_fixed_a2s_with_fitted_a2_ini_is_exact_on_a_noise_free_curve():
     true = np.asarray(fit.model_a2(np.array([B_TRUE, A2S_TRUE]), TAU, A2_INI))

@@ -76,6 +76,53 @@ def test_fit_b_pools_runs_and_fixes_a2s_to_the_calibration(runs, capsys):
     assert len(err) == 1 and "a2-steady must be" in err[0]
 
 
+def test_fit_b_method_log_slope_reports_the_log_slope_as_B(runs, capsys):
+    from granular_jax.cli.fit import _fit_b_text
+    from granular_jax.dsmc.io import kurtosis_decay
+    from granular_jax.log_slope import log_slope_B
+
+    capsys.readouterr()
+    # a2_s not given: the log-slope's default, the calibration's (the ODE fit beside it uses it too, so the
+    # ODE part is the fit test_fit_b_pools_runs_and_fixes_a2s_to_the_calibration compiled)
+    assert main(["fit-b", "--from", str(runs[0]), "--method", "log-slope", "--bootstrap", "20", "--json"]) == 0
+    d = json.loads(capsys.readouterr().out)
+    for k in (*KEYS, "error_method", "B_err_jacobian", "B_exponential", "a2_steady_fixed", "B_eqB", "B_gmt12"):
+        assert k in d, k  # every key of --method ode is still there
+    cal = d["calibration"]
+    assert d["method"] == "log-slope" and d["a2_steady_source"] == "calibration"
+    assert d["a2_steady_used"] == cal["a2_steady"] == d["log_slope"]["a2_steady"]
+    # B, B_err are the log-slope's: the estimator itself on the run's decay (same a2_s, window, resamples, seed)
+    dec = kurtosis_decay(runs[0])
+    ls = log_slope_B(
+        dec.tau,
+        dec.a2,
+        a2_steady=cal["a2_steady"],
+        a2_steady_err=cal["a2_steady_err"],
+        window=d["window"],
+        alpha=0.3,
+        n_bootstrap=20,
+        seed=0,
+    )
+    assert (d["B"], d["B_err"]) == (ls.B, ls.B_err) == (d["log_slope"]["B"], d["log_slope"]["B_err"])
+    assert d["B"] != d["B_ode"] and d["B_ode_err"] > 0 and d["error_method"].startswith("bootstrap")
+    assert d["log_slope"]["weights"] == "inverse-variance" and d["log_slope"]["cut_sigma"] == 3.0
+    assert {"a2_steady", "window", "weights"} <= set(d["log_slope"]["systematics"])
+    assert len(d["local_slope"]["B_eff"]) == len(d["local_slope"]["tau"]) > 0
+    text = _fit_b_text(d)
+    assert text[0].startswith("B (log-slope)") and text[-1].startswith("log-slope (2.8b)")
+    # bad input: one line naming the argument, exit 2 (the window's order before any work, its range after
+    # reading the run)
+    for argv, name in (
+        (["--method", "slope"], "method"),
+        (["--window", "0.5", "0.2"], "window"),
+        (["--window", "2", "3"], "window"),
+        (["--method", "log-slope", "--a2-steady", "free"], "a2-steady"),
+    ):
+        assert main(["fit-b", "--from", str(runs[0]), *argv, "--json"]) == 2, argv
+        err = capsys.readouterr().err.strip().splitlines()
+        assert len(err) == 1 and name in err[0], (argv, err)
+
+
 def _copy(src, dst, edit=None, arrays=None):
     """A copy of a saved run with its header edited (edit(header)) and arrays replaced."""
     import numpy as np
