@@ -205,3 +205,55 @@ def save_mpemba_plot(result, path, reference=None):
     import matplotlib.pyplot as plt
 
     plt.close(fig)
+
+
+def plot_optimal(result, curves, dsmc=None):
+    """|T/T1 - 1| (top) and |a2 - a2_s| / |a2_s| (bottom) against t for the optimised schedule, the
+    two-bangs and the direct quench (`curves`: `optimal_driving.sonine_curves`), the tolerance EPS dashed
+    and each reach time dotted; `dsmc` (`optimal_dsmc.confirm_with_dsmc`'s dict): its T points with errors."""
+    import matplotlib
+
+    matplotlib.use("Agg", force=False)
+    import matplotlib.pyplot as plt
+    import numpy as np
+
+    m, eps = result.meta, result.tolerance
+    T1, a2s = m["to_temperature"], m["a2_steady"]
+    fig, (a, b) = plt.subplots(2, 1, figsize=(6.5, 6.5), sharex=True, layout="constrained")
+    reach = {"optimised": result.t_reach, "direct": result.t_reach_direct}
+    reach.update({k: v["t_reach"] for k, v in result.two_bang.items() if isinstance(v, dict)})
+    for i, (name, (t, T, a2)) in enumerate(curves.items()):
+        col = f"C{i}"
+        lab = f"{name}: t_reach = {reach.get(name, float('nan')):.4g}"
+        a.semilogy(t, np.maximum(np.abs(T / T1 - 1), 1e-12), "-", color=col, label=lab)
+        b.semilogy(t, np.maximum(np.abs(a2 - a2s) / abs(a2s), 1e-12), "-", color=col)
+        if name in reach:
+            for ax in (a, b):
+                ax.axvline(reach[name], color=col, ls=":", lw=0.8)
+    if dsmc is not None:
+        for i, name in enumerate(("optimised", "direct")):
+            d = dsmc[name]
+            col = f"C{list(curves).index(name)}" if name in curves else f"C{i}"
+            a.errorbar(d["t"], np.abs(d["T"] / T1 - 1), yerr=d["T_err"] / T1, fmt="o", ms=2, alpha=0.5, color=col,
+                       label=f"{name} (DSMC)")  # fmt: skip
+    for ax in (a, b):
+        ax.axhline(eps, color="0.4", ls="--", lw=0.8)
+        ax.set_ylim(eps * 1e-2, None)
+    a.set_ylabel("$|T/T_1 - 1|$")
+    b.set_ylabel("$|a_2 - a_{2s}| / |a_{2s}|$")
+    b.set_xlabel("t (from the start of the schedule)")
+    a.set_title(
+        f"alpha = {m['alpha']}, d = {m['dim']}: T = {m['from_temperature']} -> {T1}, xi_max = {m['xi_max']:.4g}, "
+        f"EPS = {eps:g}, gain {result.gain:.3g}",
+        fontsize=9,
+    )
+    a.legend(fontsize=7)
+    return fig
+
+
+def save_optimal_plot(result, curves, path, dsmc=None):
+    fig = plot_optimal(result, curves, dsmc=dsmc)
+    fig.savefig(path, dpi=120)
+    import matplotlib.pyplot as plt
+
+    plt.close(fig)

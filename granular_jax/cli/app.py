@@ -10,7 +10,7 @@ import argparse
 import json
 import sys
 
-from . import dsmc, fit, kovacs, mpemba, plot, sweep, theory
+from . import dsmc, fit, kovacs, mpemba, optimise, plot, sweep, theory
 from .options import CLIError
 
 __all__ = ["main", "build_parser"]
@@ -29,7 +29,7 @@ def build_parser():
         prog="granular-jax", description="Memory effect in uniformly heated granular gases (Trizac & Prados 2014)."
     )
     sub = p.add_subparsers(dest="command", required=True, parser_class=_Parser)
-    for command in (theory, kovacs, dsmc, mpemba, fit, sweep, plot):  # the order of `granular-jax --help`
+    for command in (theory, kovacs, dsmc, mpemba, optimise, fit, sweep, plot):  # the order of `granular-jax --help`
         command.register(sub)
     return p
 

@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from .options import add_alpha_dim, parse_float, parse_int, signature_defaults
+from .options import add_alpha_dim, add_ensemble_options, parse_float, parse_int, signature_defaults
 
 __all__ = ["register"]
 
@@ -87,13 +87,10 @@ def register(sub):
     )
     p.add_argument("--outputs", type=parse_int("outputs"), default=d["n_outputs"], help="points (default %(default)s)")
     g = p.add_argument_group("DSMC")
-    g.add_argument("--particles", type=parse_int("particles"), default=d["particles"], help="default %(default)s")
-    g.add_argument(
-        "--realisations", type=parse_int("realisations"), default=d["realisations"], help="default %(default)s"
-    )
-    g.add_argument("--seed", type=int, default=d["seed"], help="seed of the hot ensemble; cold: seed + 1 (default 0)")
-    g.add_argument("--dtype", choices=("float32", "float64"), default=d["dtype"], help="default %(default)s")
-    g.add_argument("--progress", action="store_true", default=None, help="progress bars (default: on a terminal)")
+    add_ensemble_options(
+        g, particles=d["particles"], realisations=d["realisations"], seed=d["seed"], dtype=d["dtype"],
+        seed_help="seed of the hot ensemble; cold: seed + 1 (default 0)",
+    )  # fmt: skip
     p.add_argument("--json", action="store_true", help="print standard JSON")
     p.add_argument("--plot", metavar="FILE", default=None, help="write T(t) and a2(t) of both states to FILE")
     p.set_defaults(func=_mpemba, text=_mpemba_text)

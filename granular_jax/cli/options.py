@@ -177,3 +177,13 @@ def add_dsmc_options(parser):
         help="tqdm progress bar (default: when stderr is a terminal)",
     )
     return parser
+
+
+def add_ensemble_options(g, *, particles, realisations, seed=0, seed_help=None, dtype="float32"):
+    """--particles, --realisations, --seed, --dtype, --progress of a command that runs a small DSMC ensemble
+    beside its main (deterministic) job (mpemba, optimise)."""
+    g.add_argument("--particles", type=parse_int("particles"), default=particles, help="default %(default)s")
+    g.add_argument("--realisations", type=parse_int("realisations"), default=realisations, help="default %(default)s")
+    g.add_argument("--seed", type=int, default=seed, help=seed_help or "default %(default)s")
+    g.add_argument("--dtype", choices=("float32", "float64"), default=dtype, help="default %(default)s")
+    g.add_argument("--progress", action="store_true", default=None, help="progress bars (default: on a terminal)")
