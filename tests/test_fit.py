@@ -32,27 +32,29 @@ def _fits(seeds):
     ]
 
 
-def test_recovers_B_within_3_sigma_and_bootstrap_covers_scatter():
-    fits = _fits(range(5))
+def test_recovers_B_within_3_sigma():
+    # two seeds in the default suite (its time budget); the bootstrap against the seed-to-seed scatter is
+    # checked over 40 seeds in the slow test below, where the ratio is known to ~11% instead of ~35%
+    fits = _fits(range(2))
     pulls = [(f.B - B_TRUE) / f.B_err for f in fits]
     assert all(abs(p) < 3 for p in pulls), pulls
     assert all("bootstrap" in f.error_method for f in fits)
-    # The bootstrap error must describe the seed-to-seed scatter: with 5 seeds the sample std
-    # of B has a relative uncertainty of ~1/sqrt(2*4) = 35%, so allow a factor 2 either way.
-    scatter = np.std([f.B for f in fits], ddof=1)
-    mean_err = np.mean([f.B_err for f in fits])
-    assert 0.5 < scatter / mean_err < 2.0, (scatter, mean_err)
     # a2_s too
     assert all(abs(f.a2_steady_fit - A2S_TRUE) < 3 * f.a2_steady_fit_err for f in fits)
 
 
 @pytest.mark.slow
-def test_recovers_B_over_many_seeds():
+def test_recovers_B_over_many_seeds_and_bootstrap_covers_scatter():
     fits = _fits(range(40))
     pulls = np.array([(f.B - B_TRUE) / f.B_err for f in fits])
     # Gaussian pulls: |pull| < 2 for ~95%; allow 4 of 40 outside (binomial tail ~10%).
     assert np.sum(np.abs(pulls) > 2) <= 5
     assert abs(np.mean(pulls)) < 3 / math.sqrt(40) + 0.2
+    # The bootstrap error must describe the seed-to-seed scatter: with 40 seeds the sample std of B has a
+    # relative uncertainty of ~1/sqrt(2*39) = 11%, so a factor 1.5 either way is a > 3-sigma failure.
+    scatter = np.std([f.B for f in fits], ddof=1)
+    mean_err = np.mean([f.B_err for f in fits])
+    assert 1 / 1.5 < scatter / mean_err < 1.5, (scatter, mean_err)
 
 
 def test_noise_free_curve_is_recovered_exactly():
