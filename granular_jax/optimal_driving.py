@@ -80,29 +80,10 @@ def _slow_rate(model):
     return jnp.min(-jnp.real(jnp.linalg.eigvals(J)))
 
 
-def _piece(model, xi2, y, dt, forward=False):
-    """(T, a2) after `dt` under constant xi^2: (1.7) + (1.14). NaN where the solve fails (an optimiser's trial
-    of an absurd schedule): the losses turn that into a large finite value, so a line search backs off.
-    `forward`: differentiable by JVP (Newton's Jacobian) instead of reverse mode."""
-    sol = diffrax.diffeqsolve(
-        diffrax.ODETerm(physical_rhs),
-        _TOL.solver(),
-        0.0,
-        dt,
-        None,
-        y,
-        args=(model, xi2),
-        saveat=diffrax.SaveAt(t1=True),
-        stepsize_controller=diffrax.PIDController(rtol=_TOL.rtol, atol=_TOL.atol),
-        max_steps=_TOL.max_steps,
-        adjoint=diffrax.ForwardMode() if forward else diffrax.RecursiveCheckpointAdjoint(),
-        throw=False,
-    )
-    return jnp.where(sol.result == diffrax.RESULTS.successful, sol.ys[-1], jnp.nan)
-
-
-def _curve(model, xi2, y, ts):
-    """(T, a2) at times `ts` (>= 0, non-decreasing) under constant xi^2 from y; NaN where the solve fails."""
+def _curve(model, xi2, y, ts, forward=False):
+    """(T, a2) at times `ts` (>= 0, non-decreasing) under constant xi^2 from y: (1.7) + (1.14). NaN where the
+    solve fails (an optimiser's trial of an absurd schedule): the losses turn that into a large finite value,
+    so a line search backs off. `forward`: differentiable by JVP (Newton's Jacobian), not reverse mode."""
     sol = diffrax.diffeqsolve(
         diffrax.ODETerm(physical_rhs),
         _TOL.solver(),
@@ -114,9 +95,15 @@ def _curve(model, xi2, y, ts):
         saveat=diffrax.SaveAt(ts=ts),
         stepsize_controller=diffrax.PIDController(rtol=_TOL.rtol, atol=_TOL.atol),
         max_steps=_TOL.max_steps,
+        adjoint=diffrax.ForwardMode() if forward else diffrax.RecursiveCheckpointAdjoint(),
         throw=False,
     )
     return jnp.where(sol.result == diffrax.RESULTS.successful, sol.ys, jnp.nan)
+
+
+def _piece(model, xi2, y, dt, forward=False):
+    """(T, a2) after `dt` under constant xi^2 (`_curve` at one time)."""
+    return _curve(model, xi2, y, jnp.reshape(dt, (1,)), forward)[-1]
 
 
 def _after_pieces(model, T0, xi2s, durations, forward=False):
