@@ -99,6 +99,7 @@ def _local(seeds, bias_correction, M=100, sigma=0.015):
     )
 
 
+@pytest.mark.slow  # 1000 seeds (~10 s): the default suite's time budget
 def test_log_bias_mimics_a_rising_local_slope_and_the_correction_removes_it():
     """E ln(mu + eps) = ln mu - s^2/(2 mu^2): -0.056 at a 3 SE point, falling to -0.014 at 6 SE, so without
     the correction the local slope of a pure exponential rises where the decay nears the noise."""
