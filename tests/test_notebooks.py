@@ -7,11 +7,12 @@ import pytest
 NOTEBOOKS = sorted((pathlib.Path(__file__).parent.parent / "notebooks").glob("*.ipynb"))
 
 
-# The theory tour, the fit of B and the speed/accuracy notebook run in the slow suite only (their content
-# is tested elsewhere: tests/test_theory.py, tests/test_fit.py, tests/test_benchmarks_quick.py; the default
-# suite must stay under 10 minutes on 2 cores from a cold compilation cache: 623 s with all DSMC runs on two
-# sharded devices by default, issue 11, before 03 and the frontier moved here).
-SLOW = {"01_theory_tour.ipynb", "03_fit_B.ipynb", "04_speed_vs_accuracy.ipynb"}
+# The notebooks run in the slow suite only (their content is tested elsewhere: tests/test_theory.py,
+# tests/test_dsmc_programme.py, tests/test_fit.py, tests/test_benchmarks_quick.py; the default suite must
+# stay under 10 minutes on 2 cores from a cold compilation cache: 623 s with all DSMC runs on two sharded
+# devices by default, issue 11, before 03 and the frontier moved here; 588-631 s on 2026-12-16 before 02
+# moved here).
+SLOW = {"01_theory_tour.ipynb", "02_dsmc_vs_theory.ipynb", "03_fit_B.ipynb", "04_speed_vs_accuracy.ipynb"}
 
 
 @pytest.mark.parametrize(
