@@ -54,6 +54,8 @@ def run_programme(
     B="explicit",
     a2_s=None,
     dtype=jnp.float64,
+    thermostat=None,
+    drag=None,
 ) -> KovacsResult:
     """Run a programme with the theory or Sonine engine; outputs of its last stage.
 
@@ -65,10 +67,17 @@ def run_programme(
     - `engine`: "sonine" (ODE (1.17) after t_w) or "theory" ((2.13) after t_w).
     - `B`: "explicit" (eq:B), "gmt12" (1.15) or a number; `a2_s`: override (1.10).
     - `dtype`: float64 (default) or float32.
+    - `thermostat`: a `granular_jax.thermostats.Thermostat` or its name ("white", default; "drag" with
+      `drag` = gamma > 0; "gaussian"): the bath, docs/thermostats.md. The result's meta echoes `thermostat`
+      and `drag`; its `a2_steady` is the final drive's steady a2 ((1.10), (T5) or (T6)).
     """
     if engine not in ENGINES:
         raise ProgrammeError(f"engine must be 'theory' or 'sonine' here, got {engine!r}")
-    eng = ENGINES[engine](alpha=alpha, dim=dim, B=B, a2_s=a2_s, dtype=dtype)
+    eng = ENGINES[engine](alpha=alpha, dim=dim, B=B, a2_s=a2_s, dtype=dtype, thermostat=thermostat, drag=drag)
+    if eng.elastic:  # only drag gets here (the engine refuses the others)
+        raise ProgrammeError(
+            "alpha = 1 with drag: zeta0 = 0, so the Kovacs result's tau (1.18) is undefined; run a programme given in t with interpreter.run_stages on a SonineEngine"  # noqa: E501 (a message read whole)
+        )
     if not isinstance(programme, Programme):
         raise ProgrammeError("programme must be a granular_jax.programme.Programme")
     final = programme.stages[-1]
@@ -89,7 +98,7 @@ def run_programme(
 
 def _kovacs_result(eng, records, programme):
     rec = records[-1]
-    a2_ini, a2s = rec["a2_start"], eng.a2_s
+    a2_ini, a2s = rec["a2_start"], rec.get("a2_steady", eng.a2_s)  # the final drive's steady a2
     meta = {
         "alpha": eng.alpha,
         "dim": eng.dim,
@@ -99,6 +108,7 @@ def _kovacs_result(eng, records, programme):
         "t_w": t_w_of(records),
         "T_final_drive": rec["T_s"],
         "programme": programme.to_dict(),
+        **eng.thermostat.settings(),
     }
     if eng.notes:
         meta["notes"] = list(eng.notes)

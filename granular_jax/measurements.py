@@ -66,6 +66,10 @@ class SteadyResult(_Measurement):
     - `majorant_violations`: candidates whose |g| exceeded the majorant g_max (detected and corrected).
     - `interrupted`: Ctrl-C during sampling: the outputs taken until then.
     - `wall_s`: wall-clock seconds of the measurement.
+    - `thermostat`, `drag` (issue 14, docs/thermostats.md): the bath. Under "gaussian" the drive is gamma_G = 1,
+      `c` is T_s = c gamma_G^2 and `T` is in units of the first-Sonine T_s at gamma_G = 1; under "drag" the
+      drive is the first-Sonine drive of `T_s_theory` (the `temperature` asked for), `T` is in its units and
+      `c` is the physical T_s; `a2_theory` is always the bath's first-Sonine a2_s.
     """
 
     a2: float
@@ -90,6 +94,9 @@ class SteadyResult(_Measurement):
     majorant_violations: int
     interrupted: bool
     wall_s: float
+    thermostat: str = "white"
+    drag: float = 0.0
+    T_s_theory: float | None = None
 
 
 @dataclass(frozen=True, eq=False)

@@ -10,6 +10,10 @@ Two forms of the same linearised first-Sonine dynamics:
   (1.17) multiplied through by a2_s, so that it stays regular at alpha_c
   (where A2 = a2/a2_s is undefined) and deviations of 1e-10 keep their digits.
 
+The other baths of issue 14 (granular_jax/thermostats.py, docs/thermostats.md): the physical-time form takes
+the bath's linear rate on T (-2 gamma for drag, +2 gamma_G for the Gaussian thermostat), (T3); the rescaled
+form of one stage is `BathModel` with (T7), in the same deviations. The white-noise solves are unchanged.
+
 `SonineModel` holds the coefficients as array leaves (changing alpha, B or
 a2_s never recompiles); the solves are jitted functions of it.
 """
@@ -29,7 +33,9 @@ from .precision import float64
 
 __all__ = [
     "SonineModel",
+    "BathModel",
     "physical_rhs",
+    "bath_rescaled_rhs",
     "rescaled_rhs",
     "solve_physical",
     "solve_rescaled",
@@ -70,6 +76,21 @@ class SonineModel(eqx.Module):
         return SonineModel(zeta0=z, a2_s=s, B=b, zeta0_B=zb)
 
 
+class BathModel(eqx.Module):
+    """Coefficients of the rescaled pair (T7) of one stage's drive under a bath other than white noise.
+
+    `a2_st`: the stage's steady a2 (T5) or (T6); `noise`: n = xi^2 / (zeta0 T_s^(3/2)); `lin`: h = g - g_G,
+    the bath's linear rate on T in units of zeta0 sqrt(T_s) / 2 (docs/thermostats.md); `kappa`:
+    1 / (1 + 3 a2_s / 16) with a2_s of (1.10), the weight of the noise in the a2 equation, (T2).
+    """
+
+    B: jax.Array
+    a2_st: jax.Array
+    noise: jax.Array
+    lin: jax.Array
+    kappa: jax.Array
+
+
 class Tolerances(eqx.Module):
     """Step-size control. `stiff` picks the implicit Kvaerno5 instead of Tsit5:
     needed near alpha = 1, where a2 relaxes at rate ~ zeta0 B while T moves at
@@ -103,12 +124,19 @@ class Tolerances(eqx.Module):
 
 
 def physical_rhs(t, y, args):
-    """d(T, a2)/dt, Eqs. (1.7) and (1.14) in physical time (m = sigma = n = 1)."""
+    """d(T, a2)/dt, Eqs. (1.7) and (1.14) in physical time (m = sigma = n = 1).
+
+    `args` is (model, xi2) for white noise, or (model, xi2, rate) with the bath's linear rate on T:
+    dT/dt gains rate * T, (T3); the a2 equation is unchanged (a friction or Gaussian force rescales
+    every velocity alike, so it leaves a2 alone, (T2)).
+    """
     T, a2 = y
-    model, xi2 = args
+    model, xi2 = args[:2]
     T = jnp.maximum(T, 0.0)
     sqrtT = jnp.sqrt(T)
     dT = xi2 - model.zeta0 * T * sqrtT * (1 + 3 * a2 / 16)  # (1.7)
+    if len(args) > 2:  # (T3): -2 gamma T (drag) or +2 gamma_G T (Gaussian thermostat)
+        dT = dT + args[2] * T
     # (1.14) divided by beta: 2 zeta0 sqrt(T) [(1 - beta^3) a2 + B (a2_s - a2)],
     # with zeta0 beta^3 = xi^2 / ((1 + 3 a2_s/16) T^(3/2)) from (1.9).
     # xi = 0 exactly (free cooling) must stay 0 even where T^(3/2) underflows.
@@ -126,6 +154,27 @@ def rescaled_rhs(tau, y, args):
     dbeta = one_minus_b3 * (1 + 3 * model.a2_s / 16) + 3 * u / 16  # (1.17a)
     du = 4 * (one_minus_b3 * (model.a2_s + u) - model.B * u) / beta  # (1.17b) times a2_s
     return jnp.stack([dbeta, du])
+
+
+def bath_rescaled_rhs(tau, y, args):
+    """d(beta - 1, a2 - a2_st)/dtau of one stage under a `BathModel`, (T7): (1.17) times a2_s for white."""
+    x, u = y
+    m = args
+    beta = 1 + x
+    one_minus_b3 = -x * (3 + 3 * x + x * x)  # 1 - beta^3 without cancellation
+    dbeta = m.noise * one_minus_b3 + m.lin * x + 3 * u / 16  # (T7a)
+    kn = m.kappa * m.noise
+    du = 4 * (kn * one_minus_b3 * (m.a2_st + u) - (m.B - 1 + kn) * u) / beta  # (T7b)
+    return jnp.stack([dbeta, du])
+
+
+def _rescaled_fn(model):
+    # the white-noise pair (1.17) for a SonineModel, the bath's (T7) for a BathModel (a trace-time choice)
+    return bath_rescaled_rhs if isinstance(model, BathModel) else rescaled_rhs
+
+
+def _physical_args(model, xi2, rate):
+    return (model, xi2) if rate is None else (model, xi2, rate)
 
 
 def _controller(tol):
@@ -148,8 +197,8 @@ def _rescaled_dt0(y0):
 
 @float64
 @eqx.filter_jit
-def solve_physical(model, xi2, y0, t1, *, ts=None, T_cross=None, tol=Tolerances()):
-    """Integrate (T, a2) from t = 0 under constant xi^2 = `xi2`.
+def solve_physical(model, xi2, y0, t1, *, ts=None, T_cross=None, tol=Tolerances(), rate=None):
+    """Integrate (T, a2) from t = 0 under constant xi^2 = `xi2` (and the bath's linear `rate` on T, (T3)).
 
     Ends at `t1`, or earlier where T crosses `T_cross` (located by Newton on the
     dense solution). Returns (t_end, y_end, ys at `ts` or None, crossed flag).
@@ -170,7 +219,7 @@ def solve_physical(model, xi2, y0, t1, *, ts=None, T_cross=None, tol=Tolerances(
         jnp.asarray(t1, y0.dtype),
         None,
         y0,
-        args=(model, xi2),
+        args=_physical_args(model, xi2, rate),
         saveat=saveat,
         stepsize_controller=_controller(tol),
         event=event,
@@ -191,8 +240,8 @@ def _log_temperature_rhs(x, y, args):
 
 @float64
 @eqx.filter_jit
-def solve_to_temperature(model, xi2, y0, T_cross, *, tol=Tolerances()):
-    """Integrate (1.7) + (1.14) under constant xi^2 until T = `T_cross` exactly.
+def solve_to_temperature(model, xi2, y0, T_cross, *, tol=Tolerances(), rate=None):
+    """Integrate (1.7) + (1.14) under constant xi^2 (and the bath's `rate`, (T3)) until T = `T_cross` exactly.
 
     ln T is the independent variable (T moves monotonically within a window at
     fixed drive), so the end point needs no root find and t_w comes out as a
@@ -209,7 +258,7 @@ def solve_to_temperature(model, xi2, y0, T_cross, *, tol=Tolerances()):
         x1,
         None,
         jnp.stack([jnp.zeros((), y0.dtype), y0[1]]),
-        args=(model, xi2),
+        args=_physical_args(model, xi2, rate),
         saveat=diffrax.SaveAt(t1=True),
         stepsize_controller=_controller(tol),
         max_steps=tol.max_steps,
@@ -225,6 +274,8 @@ def solve_to_temperature(model, xi2, y0, T_cross, *, tol=Tolerances()):
 def solve_rescaled(model, y0, ts, *, tol=Tolerances(), forward_mode: bool = False, throw: bool = True):
     """Integrate (beta - 1, a2 - a2_s) of (1.17) from tau = 0 to ts[-1]; returns ys at ts.
 
+    A `BathModel` integrates (T7) instead, in (beta - 1, a2 - a2_st).
+
     `forward_mode=True` differentiates by JVP (diffrax.ForwardMode): cheaper for
     Jacobians with few parameters and many outputs, as in the fit of B.
     `throw=False` returns non-finite values instead of raising (an optimiser's
@@ -233,7 +284,7 @@ def solve_rescaled(model, y0, ts, *, tol=Tolerances(), forward_mode: bool = Fals
     y0 = jnp.asarray(y0)
     ts = jnp.asarray(ts, y0.dtype)
     sol = diffrax.diffeqsolve(
-        diffrax.ODETerm(rescaled_rhs),
+        diffrax.ODETerm(_rescaled_fn(model)),
         tol.solver(),
         jnp.zeros((), y0.dtype),
         ts[-1],
@@ -261,11 +312,11 @@ def rescaled_extremum(model, y0, tau_max, *, component: int = 0, tol=Tolerances(
     """
     y0 = jnp.asarray(y0)
     event = diffrax.Event(
-        lambda t, y, args, **kw: _event_value(rescaled_rhs(t, y, args)[component]),
+        lambda t, y, args, **kw: _event_value(_rescaled_fn(model)(t, y, args)[component]),
         root_finder=optx.Newton(rtol=tol.root_rtol, atol=tol.root_rtol),
     )
     sol = diffrax.diffeqsolve(
-        diffrax.ODETerm(rescaled_rhs),
+        diffrax.ODETerm(_rescaled_fn(model)),
         tol.solver(),
         jnp.zeros((), y0.dtype),
         jnp.asarray(tau_max, y0.dtype),

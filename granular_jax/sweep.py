@@ -62,10 +62,18 @@ class SweepSpec:
     dtype: str = "float32"
     calibration_realisations: int | None = None  # DSMC: size of the T_s calibration run (engine default if None)
     calibration_tau: float | None = None
+    thermostat: str = "white"  # issue 14: the bath; white points keep the ids they had before it existed
+    drag: float = 0.0
 
     def __post_init__(self):
         if self.engine not in ENGINES:
             raise SweepError(f"engine must be {', '.join(ENGINES)}, got {self.engine!r}")
+        from .thermostats import check_thermostat
+
+        try:
+            check_thermostat(self.thermostat, self.drag)
+        except ValueError as e:
+            raise SweepError(str(e)) from None
         if (self.tau_ws is None) == (self.temperature_changes is None):
             raise SweepError("give exactly one of tau-w or temperature-change values")
         if self.engine == "dsmc" and (min(self.particles) < 2 or min(self.realisations) < 1):
@@ -75,6 +83,8 @@ class SweepSpec:
 
     def to_dict(self):
         d = {k: (list(v) if isinstance(v, tuple) else v) for k, v in self.__dict__.items()}
+        if self.thermostat == "white":  # a white sweep's manifest stays that of before issue 14 (resumable)
+            d.pop("thermostat"), d.pop("drag")
         return _json_safe(d)
 
     @staticmethod
@@ -110,6 +120,8 @@ class SweepSpec:
                 "dtype": self.dtype,
                 "calibration_realisations": self.calibration_realisations,
                 "calibration_tau": self.calibration_tau,
+                # the bath only where it is not white: white point ids stay those of before issue 14
+                **({} if self.thermostat == "white" else {"thermostat": self.thermostat, "drag": float(self.drag)}),
             }
 
 
@@ -118,10 +130,16 @@ def _json_safe(x):
     return to_json_value(x, nonfinite="string")
 
 
+def _bath(point):
+    from .thermostats import Thermostat
+
+    return Thermostat(point.get("thermostat", "white"), point.get("drag", 0.0))
+
+
 def _run_deterministic(prog, point):
     from .kovacs import run_programme
 
-    return run_programme(prog, alpha=point["alpha"], dim=point["dim"], engine=point["engine"])
+    return run_programme(prog, alpha=point["alpha"], dim=point["dim"], engine=point["engine"], thermostat=_bath(point))
 
 
 def _run_dsmc(prog, point):
@@ -138,6 +156,7 @@ def _run_dsmc(prog, point):
         calibration_realisations=point.get("calibration_realisations"),
         calibration_tau=point.get("calibration_tau"),
         progress=False,
+        thermostat=_bath(point),
     )
 
 
@@ -383,6 +402,8 @@ def _combine(folder, spec):
             "window": "tau_w" if spec.tau_ws is not None else "temperature_change",
             "dim": spec.dim,
             "seed": spec.seed,
+            "thermostat": spec.thermostat,
+            "drag": spec.drag,
             "spec": json.dumps(spec.to_dict()),
             "versions": json.dumps(man.get("versions", {})),
             "n_points_planned": len(list(spec.points())),

@@ -28,6 +28,7 @@ from granular_jax.programme import (
     SteadyState,
     TemperatureCrossing,
 )
+from granular_jax.thermostats import Thermostat
 
 ONE = jax.devices()[:1]
 
@@ -50,7 +51,7 @@ def _programme():
     )
 
 
-def _run(K, *, N=32, scheme="lazy", g_max0=None, devices=ONE, R=5, group_size=None):
+def _run(K, *, N=32, scheme="lazy", g_max0=None, devices=ONE, R=5, group_size=None, thermostat=None):
     r = Runner(
         alpha=0.3,
         dim=2,
@@ -62,6 +63,7 @@ def _run(K, *, N=32, scheme="lazy", g_max0=None, devices=ONE, R=5, group_size=No
         candidates_per_step=K,
         devices=devices,
         group_size=group_size,
+        thermostat=thermostat,
     )
     if g_max0 is not None:  # a majorant far too low: raises at every turn
         init = r.init_velocities
@@ -71,7 +73,8 @@ def _run(K, *, N=32, scheme="lazy", g_max0=None, devices=ONE, R=5, group_size=No
             r.state = r._place(engine.eqx_replace(r.state, g_max=jnp.full((r.Rp,), g_max0, r.np_dtype)))
 
         r.init_velocities = low
-    recs = execute(_programme(), r, 0.72)
+    drag = thermostat is not None and thermostat.kind == "drag"
+    recs = execute(_programme(), r, None if drag else 0.72, (lambda T_s: {"c": 1.0}) if drag else None)
     return r, recs
 
 
@@ -95,6 +98,16 @@ def _same(a, b, rtol=1e-5):
 @pytest.mark.parametrize("scheme", ["lazy", "kicks"])
 def test_block_is_the_one_pair_process(K, scheme):
     _same(_run(1, scheme=scheme), _run(K, scheme=scheme))
+
+
+@pytest.mark.parametrize("thermostat", [Thermostat("drag", 0.7), Thermostat("gaussian")])
+def test_block_is_the_one_pair_process_under_other_thermostats(thermostat):
+    # drag: each touched pair's Ornstein-Uhlenbeck step from its own last touch; gaussian: the majorant's
+    # schedule (1 + gamma_G s)^-1 cuts the block at every adaptation (issue 14)
+    a, b = _run(1, thermostat=thermostat), _run(8, thermostat=thermostat)
+    if thermostat.kind == "gaussian":
+        assert a[0].majorant_adaptations() >= a[0].R  # the schedule's cut is exercised
+    _same(a, b)
 
 
 def test_block_cut_at_repeated_particles():

@@ -267,6 +267,7 @@ def test_extremum_fit_outside_the_grid_or_at_its_bound_gives_none():
 
     from granular_jax.dsmc.extremum import fit_extremum, fit_extremum_status
     from granular_jax.dsmc.run import kovacs_result
+    from granular_jax.thermostats import Thermostat
 
     s = np.linspace(0, 0.2, 9)
     hump = lambda s, k2: 1e-3 * (np.exp(-3 * s) - np.exp(-k2 * s))  # noqa: E731
@@ -297,6 +298,7 @@ def test_extremum_fit_outside_the_grid_or_at_its_bound_gives_none():
         seed=0,
         dtype="float32",
         scheme="lazy",
+        thermostat=Thermostat(),
         candidates=0,
         majorant_violations=lambda: 0,
         majorant_adaptations=lambda: 0,

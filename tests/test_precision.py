@@ -101,7 +101,18 @@ def test_the_public_api_wears_float64():
     an explicit list of those that compute nothing in JAX (or are kernels, traced inside an entry point)."""
     import inspect
 
-    from granular_jax import figures, fit, interpreter, kovacs, mpemba, optimal_window, sonine, sweep, theory
+    from granular_jax import (
+        figures,
+        fit,
+        interpreter,
+        kovacs,
+        mpemba,
+        optimal_window,
+        sonine,
+        sweep,
+        theory,
+        thermostat_theory,
+    )
     from granular_jax.dsmc import calibration, run
     from granular_jax.dsmc.bench import bench
     from granular_jax.dsmc.runner import Runner
@@ -109,7 +120,8 @@ def test_the_public_api_wears_float64():
 
     no_jax = {  # numpy/Python only, classes, constants, or kernels
         "theory": {"ALPHA_C", "t_of_tau_traced"},  # t_of_tau_traced: a kernel, traced inside an entry point
-        "sonine": {"SonineModel", "Tolerances", "physical_rhs", "rescaled_rhs"},
+        "sonine": {"SonineModel", "BathModel", "Tolerances", "physical_rhs", "rescaled_rhs", "bath_rescaled_rhs"},
+        "thermostat_theory": {"Coefficients", "hump", "hump_extremum"},  # numpy only
         "kovacs": {"check_alpha", "check_dim", "SUPPORTED_DIMS"},
         "fit": {"BFit", "default_window"},
         "sweep": {"SweepSpec", "load_sweep", "SweepError", "point_id"},
@@ -121,7 +133,8 @@ def test_the_public_api_wears_float64():
         "optimal_window": set(),
     }
     missing = []
-    for mod in (theory, sonine, kovacs, fit, sweep, figures, calibration, run, interpreter, mpemba, optimal_window):
+    modules = (theory, sonine, kovacs, fit, sweep, figures, calibration, run, interpreter, mpemba, optimal_window)
+    for mod in modules + (thermostat_theory,):
         name = mod.__name__.rsplit(".", 1)[-1]
         for attr in mod.__all__:
             obj = getattr(mod, attr)

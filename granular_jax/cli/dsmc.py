@@ -6,7 +6,15 @@ take their defaults from that function's signature, so the function alone define
 
 from __future__ import annotations
 
-from .options import CLIError, add_alpha_dim, add_dsmc_options, parse_int, signature_defaults
+from .options import (
+    CLIError,
+    add_alpha_dim,
+    add_dsmc_options,
+    add_thermostat_options,
+    parse_int,
+    signature_defaults,
+    thermostat_from_args,
+)
 
 __all__ = ["kovacs_from_args", "register"]
 
@@ -39,6 +47,7 @@ def kovacs_from_args(programme, args):
         out=args.out,
         group_size=args.group_size,
         candidates_per_step=args.candidates_per_step,
+        thermostat=thermostat_from_args(args),
     )
 
 
@@ -60,8 +69,15 @@ def _steady(args):
     from ..result import to_json_value
 
     _check_chunk(args)
+    th = thermostat_from_args(args)
     res = steady(
-        **_run_options(args), scheme=args.scheme, tau=args.tau, relax_tau=args.relax_tau, kick_every=args.kick_every
+        **_run_options(args),
+        scheme=args.scheme,
+        tau=args.tau,
+        relax_tau=args.relax_tau,
+        kick_every=args.kick_every,
+        thermostat=th,
+        temperature=args.temperature,
     )
     return to_json_value(res)
 
@@ -142,6 +158,7 @@ def _register_steady_cool(sub):
     )
     p.add_argument("--json", action="store_true", help="print JSON")
     add_dsmc_options(p)
+    add_thermostat_options(p, temperature=True)
     p.set_defaults(func=_steady)
 
     q = sub.add_parser("cool", help="DSMC free cooling: Haff's law, cooling rate and a2 of the HCS")

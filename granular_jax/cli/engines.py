@@ -20,8 +20,11 @@ class Engine(NamedTuple):
 def _deterministic(name):
     def run(programme, args):
         from ..kovacs import run_programme
+        from .options import thermostat_from_args
 
-        return run_programme(programme, alpha=args.alpha, dim=args.dim, engine=name)
+        return run_programme(
+            programme, alpha=args.alpha, dim=args.dim, engine=name, thermostat=thermostat_from_args(args)
+        )
 
     return run
 
@@ -40,7 +43,9 @@ ENGINES = {
 
 
 def sonine_reference(programme, result):
-    """The Sonine curve of `programme` at the alpha and dim `result` was run with (its engine checked them)."""
+    """The Sonine curve of `programme` at the alpha, dim and bath `result` was run with (its engine checked them)."""
     from ..kovacs import run_programme
+    from ..thermostats import Thermostat
 
-    return run_programme(programme, alpha=result.meta["alpha"], dim=result.meta["dim"], engine="sonine")
+    th = Thermostat(result.meta.get("thermostat", "white"), result.meta.get("drag", 0.0))
+    return run_programme(programme, alpha=result.meta["alpha"], dim=result.meta["dim"], engine="sonine", thermostat=th)

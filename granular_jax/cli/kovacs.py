@@ -8,8 +8,10 @@ from .options import (
     add_alpha_dim,
     add_dsmc_options,
     add_programme_options,
+    add_thermostat_options,
     apply_window_defaults,
     programme_from_args,
+    thermostat_from_args,
 )
 
 __all__ = ["register"]
@@ -20,6 +22,7 @@ def _kovacs(args):
     if args.outputs < 2:
         raise CLIError(f"outputs must be >= 2, got {args.outputs}")
     prog = programme_from_args(args)
+    thermostat_from_args(args)  # a bad bath is refused before any work
     engine = ENGINES[args.engine]
     res = engine.run(prog, args)  # alpha and dim are checked by the engine's function, not here
     if args.plot:
@@ -33,11 +36,17 @@ def _kovacs(args):
     return out
 
 
+def _bath(r):
+    kind = r.get("thermostat", "white")
+    return "" if kind == "white" else f", thermostat {kind}" + (f" (gamma = {r['drag']:g})" if kind == "drag" else "")
+
+
 def _kovacs_text(r):
     ex = r["extremum"]
     A2 = r["A2_ini"]
     lines = [
-        f"Kovacs {r['programme']['meta']['protocol']} programme, engine {r['engine']}, alpha = {r['alpha']}, d = {r['dim']}",  # noqa: E501 (a message or table row read whole)
+        f"Kovacs {r['programme']['meta']['protocol']} programme, engine {r['engine']}, alpha = {r['alpha']}, d = {r['dim']}"  # noqa: E501 (a message or table row read whole)
+        + _bath(r),
         ("  A2(t_w) undefined (a2_s = 0 at alpha_c)" if A2 is None else f"  A2(t_w) = {A2:.6g}")
         + (f" +- {r['A2_ini_err']:.2g}" if r.get("A2_ini_err") is not None else ""),
     ]
@@ -64,4 +73,5 @@ def register(sub):
     k.add_argument("--json", action="store_true", help="print standard JSON")
     k.add_argument("--plot", metavar="FILE", default=None, help="write a plot of beta - 1 to FILE (png, pdf, svg)")
     add_dsmc_options(k)
+    add_thermostat_options(k)
     k.set_defaults(func=_kovacs, text=_kovacs_text)

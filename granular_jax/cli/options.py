@@ -20,6 +20,8 @@ __all__ = [
     "add_dsmc_options",
     "apply_window_defaults",
     "programme_from_args",
+    "add_thermostat_options",
+    "thermostat_from_args",
 ]
 
 
@@ -187,3 +189,45 @@ def add_ensemble_options(g, *, particles, realisations, seed=0, seed_help=None, 
     g.add_argument("--seed", type=int, default=seed, help=seed_help or "default %(default)s")
     g.add_argument("--dtype", choices=("float32", "float64"), default=dtype, help="default %(default)s")
     g.add_argument("--progress", action="store_true", default=None, help="progress bars (default: on a terminal)")
+
+
+def add_thermostat_options(parser, *, temperature=False):
+    """--thermostat white|drag|gaussian and --drag GAMMA (issue 14, docs/thermostats.md); with `temperature`,
+    also --temperature T (the steady temperature a drag measurement runs at)."""
+    from ..thermostats import THERMOSTATS
+
+    g = parser.add_argument_group("thermostat (docs/thermostats.md)")
+    g.add_argument(
+        "--thermostat",
+        choices=THERMOSTATS,
+        default="white",
+        help="the bath: white (default, the paper's noise), drag (noise and friction -gamma v), gaussian (gamma_G v)",
+    )
+    g.add_argument(
+        "--drag",
+        type=parse_float("drag"),
+        default=None,
+        metavar="GAMMA",
+        help="friction rate gamma > 0 of --thermostat drag (units of docs/thermostats.md)",
+    )
+    if temperature:
+        g.add_argument(
+            "--temperature",
+            type=parse_float("temperature"),
+            default=None,
+            help="--thermostat drag: the first-Sonine steady temperature to run at (default 1)",
+        )
+
+
+def thermostat_from_args(args):
+    """The `Thermostat` of --thermostat / --drag, or a one-line error naming the option."""
+    from ..thermostats import check_thermostat
+
+    kind, drag = getattr(args, "thermostat", "white"), getattr(args, "drag", None)
+    if drag is not None and kind != "drag":
+        raise CLIError(f"--drag needs --thermostat drag (got --thermostat {kind})")
+    if kind == "drag" and drag is None:
+        raise CLIError("--thermostat drag needs --drag GAMMA (a friction rate > 0)")
+    if getattr(args, "temperature", None) is not None and kind != "drag":
+        raise CLIError("--temperature is the drag thermostat's (white and gaussian run at xi = 1, gamma_G = 1)")
+    return check_thermostat(kind, drag)

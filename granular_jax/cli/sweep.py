@@ -3,12 +3,13 @@
 from __future__ import annotations
 
 from .engines import ENGINES
-from .options import parse_dim, parse_float
+from .options import add_thermostat_options, parse_dim, parse_float, thermostat_from_args
 
 __all__ = ["register"]
 
 
 def _sweep(args):
+    th = thermostat_from_args(args)
     from ..programme import default_temperature_change, default_temperature_ratio
     from ..sweep import SweepSpec, run_sweep
 
@@ -34,6 +35,8 @@ def _sweep(args):
         outputs=args.outputs,
         seed=args.seed,
         dtype=args.dtype,
+        thermostat=th.kind,
+        drag=th.drag,
     )
     ds = run_sweep(
         spec,
@@ -92,4 +95,5 @@ def register(sub):
     )
     sw.add_argument("--workers", type=int, default=2, help="local Dask cluster size (default 2)")
     sw.add_argument("--json", action="store_true")
+    add_thermostat_options(sw)
     sw.set_defaults(func=_sweep, text=_sweep_text)

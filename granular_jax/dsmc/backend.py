@@ -61,20 +61,45 @@ def _xi2(T_s, c):
     return 0.0 if T_s == 0 else (T_s / c) ** 1.5  # T_s = c xi^(4/3)
 
 
+def drive_of(T_s, c, runner, calibration_at=None):
+    """The runner's drive parameter that sustains T_s in DSMC: xi^2 of T_s = c xi^(4/3) (white), gamma_G of
+    T_s = c gamma_G^2 (gaussian), or (drag) xi^2 = drive_for(T_s / c(T_s)) of the first-Sonine theory with
+    c(T_s) the engine's ratio to it calibrated at T_s (`calibration_at`, docs/thermostats.md)."""
+    if T_s == 0:
+        return 0.0  # free cooling (with drag: friction alone)
+    kind = runner.thermostat.kind
+    if kind == "white":
+        return _xi2(T_s, c)
+    if kind == "gaussian":
+        return (T_s / c) ** 0.5
+    from ..thermostat_theory import drive_for
+
+    cal = calibration_at(T_s)
+    return float(drive_for(T_s / cal["c"], runner.alpha, runner.dim, runner.thermostat))
+
+
 class DSMCEngine(Engine):
     """The interpreter's view of a `Runner` (constructed, and its arguments checked, by the caller) and the
-    calibration constant `c` of T_s = c xi^(4/3) (None at alpha = 1: then only xi = 0 stages run)."""
+    calibration constant `c` of T_s = c xi^(4/3) (None at alpha = 1: then only xi = 0 stages run), or of
+    T_s = c gamma_G^2 under the Gaussian thermostat; with drag, `calibration_at(T_s)` gives the calibration
+    at each drive's T_s instead (`drive_of`)."""
 
     name = "dsmc"
     relaxes_into_steady_state = True
 
-    def __init__(self, runner: Runner, c: float | None):
+    def __init__(self, runner: Runner, c: float | None, calibration_at=None):
         self.runner = runner
         self.alpha, self.dim = runner.alpha, runner.dim
         self.c = c
+        self.calibration_at = calibration_at
+        if runner.thermostat.kind == "drag" and calibration_at is None:
+            raise ProgrammeError("the DSMC engine with drag needs calibration_at (one calibration per T_s)")
+
+    def _driven(self):
+        return self.c is not None or self.calibration_at is not None
 
     def check(self, stages):
-        if self.c is None and any(not (isinstance(s.drive, Drive) and s.drive.T_s == 0) for s in stages):
+        if not self._driven() and any(not (isinstance(s.drive, Drive) and s.drive.T_s == 0) for s in stages):
             raise ProgrammeError("a programme with a drive needs alpha < 1 (no steady state at alpha = 1)")
         for stage in stages:  # refuse an s grid finer than one collision before any work is done
             if stage.output_unit == "s":
@@ -97,9 +122,9 @@ class DSMCEngine(Engine):
         return float(np.mean(self.runner.T))
 
     def set_drive(self, T_s):
-        if T_s > 0 and self.c is None:
+        if T_s > 0 and not self._driven():
             raise ProgrammeError("a programme with a drive needs alpha < 1 (no steady state at alpha = 1)")
-        self.runner.set_drive(_xi2(T_s, self.c))
+        self.runner.set_drive(drive_of(T_s, self.c, self.runner, self.calibration_at))
 
     def begin_stage(self, stage, T_s, *, inserted, last):
         r = self.runner
@@ -157,7 +182,9 @@ class DSMCEngine(Engine):
 
     def apply(self, action, T_s, rec):
         r = self.runner
-        if isinstance(action, RescaleTo):
+        if isinstance(action, RescaleTo) or (isinstance(action, GaussianKick) and r.thermostat.kind == "gaussian"):
+            # (the Gaussian thermostat's R = inf window, an unbounded gamma_G for no time, multiplies every
+            # velocity: its "kick" to T is a rescale, which leaves a2 as it was)
             r.rescale_to(action.T)
         elif isinstance(action, GaussianKick):
             var = action.T - (T_s if T_s > 0 else float(np.mean(r.T)))

@@ -25,6 +25,7 @@ import numpy as np
 from .. import theory
 from ..measurements import Calibration
 from ..precision import float64
+from ..thermostats import check_thermostat
 from .runner import Runner
 
 __all__ = ["calibrate", "CALIBRATION_SEED", "DEFAULTS", "realisations_for_run"]
@@ -66,13 +67,36 @@ def _key(**kw):
     return json.dumps(kw, sort_keys=True)
 
 
-def steady_series(r: Runner, *, tau, relax_tau, dtau):
-    """Per-realisation time series of T (in units of T_s(xi=1) of (1.11)) and a2 in the steady state at xi = 1,
-    sampled on the runner `r` (fresh: its construction checked the settings)."""
-    Ts_th = float(theory.steady_temperature(1.0, r.alpha, r.dim))
-    t_of_tau = float(theory.t_of_tau(1.0, Ts_th, r.alpha, r.dim))  # t per unit tau, (1.18)
+def steady_drive(alpha, dim, thermostat, T_s=None):
+    """The drive a calibration runs at and the first-Sonine T_s it sustains: xi = 1 (white, T_s of (1.11)),
+    gamma_G = 1 (gaussian), or the drive of first-Sonine temperature `T_s` (drag, (T-labels of
+    docs/thermostats.md)). Returns (drive, T_s^theory)."""
+    from .. import thermostat_theory as tt
+
+    if thermostat.kind == "white":
+        return 1.0, float(theory.steady_temperature(1.0, alpha, dim))
+    if thermostat.kind == "gaussian":
+        return 1.0, float(tt.steady_temperature(1.0, alpha, dim, thermostat))
+    if T_s is None or not (T_s > 0 and np.isfinite(T_s)):
+        raise ValueError(f"a calibration with drag needs the steady temperature it is for (T_s > 0), got {T_s}")
+    return float(tt.drive_for(T_s, alpha, dim, thermostat)), float(T_s)
+
+
+def time_unit(T_s, alpha, dim, thermostat):
+    """Physical time per unit of the relaxation and sampling times of a steady run: tau of (1.18) at T_s
+    for alpha < 1; with drag at alpha = 1 (zeta0 = 0, no (1.18) scale) the friction time 1/gamma."""
+    if alpha < 1:
+        return float(theory.t_of_tau(1.0, T_s, alpha, dim))
+    return 1.0 / thermostat.drag
+
+
+def steady_series(r: Runner, *, tau, relax_tau, dtau, T_s=None):
+    """Per-realisation time series of T (in units of the first-Sonine T_s of the drive, `steady_drive`) and
+    a2 in the steady state, sampled on the runner `r` (fresh: its construction checked the settings)."""
+    drive, Ts_th = steady_drive(r.alpha, r.dim, r.thermostat, T_s)
+    t_of_tau = time_unit(Ts_th, r.alpha, r.dim, r.thermostat)
     r.init_velocities("maxwellian", T=Ts_th)
-    r.set_drive(1.0)
+    r.set_drive(drive)
     r.start_stage()
     r.run_until(relax_tau * t_of_tau)
     r.sync(relax_tau * t_of_tau)
@@ -143,15 +167,23 @@ def calibrate(
     progress=None,
     kick_every=None,
     at_least=False,
+    thermostat=None,
+    T_s=None,
 ) -> Calibration:
     """Measure c (T_s = c xi^(4/3)) and a2_s for these settings; cached per settings.
+
+    `thermostat` (docs/thermostats.md): "white" (default); "gaussian": c of T_s = c gamma_G^2 (exact: no
+    velocity scale); "drag": at the steady temperature `T_s` (required; drag has a time scale, so T_s(xi) is
+    no power law), c is the ratio of the engine's T_s to the first-Sonine T_s at the drive
+    `thermostat_theory.drive_for(T_s)`, used as T_s^DSMC(xi) = c T_s^Sonine(xi) near that T_s.
 
     `at_least`: a cached calibration of the same settings with more realisations serves too (the run
     only needs its error to be small enough). Returns a `Calibration` (c, c_err, a2_steady, a2_steady_err,
     settings); the caches hold its JSON form.
     """
     alpha = float(alpha)
-    if alpha >= 1:
+    th = check_thermostat(thermostat)
+    if alpha >= 1 and not th.elastic_steady_state:
         raise ValueError("alpha must be < 1 for a heated steady state (an elastic driven gas heats forever)")
     p = dict(DEFAULTS)
     for k, v in (("realisations", realisations), ("tau", tau), ("relax_tau", relax_tau), ("dtau", dtau)):
@@ -167,6 +199,10 @@ def calibrate(
         version=4,
         **p,
     )  # 4: padded groups, majorant follows T in crossing stages (3: integer clock)
+    if th.kind != "white":  # (white keeps its cache keys)
+        settings.update(th.settings())
+        if th.kind == "drag":
+            settings["T_s"] = float(T_s) if T_s is not None else None
     if scheme == "kicks" and kick_every is not None:  # a non-default N_c moves c by ~(N_c+1)(1-alpha^2)/(dN)
         settings["kick_every"] = int(kick_every)
     key = _key(**settings)
@@ -196,11 +232,13 @@ def calibrate(
         scheme=scheme,
         progress=progress,
         kick_every=kick_every if scheme == "kicks" else None,
+        thermostat=th,
     )
-    T, a2, Ts_th, run = steady_series(runner, tau=p["tau"], relax_tau=p["relax_tau"], dtau=p["dtau"])
+    T, a2, Ts_th, run = steady_series(runner, tau=p["tau"], relax_tau=p["relax_tau"], dtau=p["dtau"], T_s=T_s)
     if run.interrupted:  # a shorter calibration than its settings say must never be cached or used
         raise KeyboardInterrupt
-    Tr = T.mean(axis=1) * Ts_th  # physical T_s(xi = 1) per realisation = c
+    # white, gaussian: the physical T_s at xi = 1 (gamma_G = 1) per realisation = c; drag: T_s / T_s^Sonine
+    Tr = T.mean(axis=1) * (1.0 if th.kind == "drag" else Ts_th)
     ar = a2.mean(axis=1)
     R = Tr.size
     out = {

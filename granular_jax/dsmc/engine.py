@@ -52,7 +52,7 @@ def block_words(key, counter, K: int, d: int):
     return rng.words(key[:, None, :], c, jnp.arange(n_words(d), dtype=jnp.uint32))
 
 
-def _step(cfg: Config, state: Ensemble, alpha, xi2, target, T_cross, n_stop):
+def _step(cfg: Config, state: Ensemble, alpha, xi2, rate, target, T_cross, n_stop):
     """One loop iteration: a block of up to K candidates (K = state.w.shape[1]) of each realisation's one-pair
     process.
 
@@ -89,7 +89,18 @@ def _step(cfg: Config, state: Ensemble, alpha, xi2, target, T_cross, n_stop):
     vij_old = rows[..., :d]
     s_old = rows[..., d]
     vij = vij_old
-    if cfg.noise:
+    drag = cfg.thermostat == "drag"
+    if drag:
+        # friction + noise: each touched particle is brought from its last touch t_i (column d) to t_k by the
+        # exact Ornstein-Uhlenbeck transition (docs/thermostats.md), lazily as the white noise is
+        r3 = rate[:, None, None]
+        lag = jnp.maximum(t_k[..., None] - s_old, 0)  # (R, K, 2)
+        vij = vij * jnp.exp(-r3 * lag)[..., None]
+        if cfg.noise:
+            var = xi2[:, None, None] * (-jnp.expm1(-2 * r3 * lag)) / (2 * r3)
+            z0, z1 = rng.normal_pairs(w[..., 2 : 2 + d], w[..., 2 + d : 2 + 2 * d], dt)
+            vij = vij + jnp.sqrt(var)[..., None] * jnp.stack([z0, z1], axis=-2)
+    elif cfg.noise:
         level = thermostat.level_at(_per_candidate(state), xi2[:, None], t_k, cfg.scheme)  # (R, K) or (R, 1)
         level = jnp.broadcast_to(level, (R, K))
         amp = jnp.sqrt(jnp.maximum(level[..., None] - s_old, 0))
@@ -115,7 +126,10 @@ def _step(cfg: Config, state: Ensemble, alpha, xi2, target, T_cross, n_stop):
     vi_new = jnp.where(acc_raw[..., None], vi_new, vi)
     vj_new = jnp.where(acc_raw[..., None], vj_new, vj)
     new_pair = jnp.stack([vi_new, vj_new], axis=-2)  # (R, K, 2, d)
-    new_s = jnp.broadcast_to(level[..., None], (R, K, 2)) if cfg.noise else s_old
+    if drag:
+        new_s = jnp.broadcast_to(t_k[..., None], (R, K, 2))  # the touch time
+    else:
+        new_s = jnp.broadcast_to(level[..., None], (R, K, 2)) if cfg.noise else s_old
 
     # Events after which the next candidate follows another rule: the block ends right after the first.
     event = viol
@@ -129,7 +143,22 @@ def _step(cfg: Config, state: Ensemble, alpha, xi2, target, T_cross, n_stop):
         # brings the stage's count to n_stop, at that collision's time (the sync brings the noise there)
         reached = acc_raw & (n_acc_k >= n_stop[:, None])
         event = event | reached
-    if cfg.crossing:
+    if cfg.crossing and drag:
+        # tracked as if every particle sat at t = 0: kin = sum |v_i|^2 e^{2 r t_i}, mom = sum v_i e^{r t_i},
+        # sig_sum = sum (e^{2 r t_i} - 1); at t_k each decays by e^{-2 r t_k} (e^{-r t_k}) and owes the noise
+        # variance xi^2 (1 - e^{-2 r (t_k - t_i)}) / (2 r) per component
+        h_old, h_new = jnp.exp(r3 * s_old), jnp.exp(rate[:, None] * t_k)[..., None]  # (R, K, 2)
+        kin_k = state.kin[:, None] + jnp.cumsum(
+            jnp.sum(new_pair**2 * (h_new**2)[..., None] - vij_old**2 * (h_old**2)[..., None], axis=(-1, -2)), axis=1
+        )
+        mom_k = state.mom[:, None] + jnp.cumsum(
+            jnp.sum(new_pair * h_new[..., None] - vij_old * h_old[..., None], axis=-2), axis=1
+        )
+        sig_k = state.sig_sum[:, None] + jnp.cumsum(jnp.sum(h_new**2 - h_old**2, axis=-1), axis=1)
+        D = jnp.exp(-2 * rate[:, None] * t_k)  # (R, K)
+        pending = xi2[:, None] * (N - D * (N + sig_k)) / (2 * rate[:, None]) if cfg.noise else dt(0)
+        T_est = (D * kin_k - D * jnp.sum(mom_k * mom_k, axis=-1) / N + d * (1 - 1 / N) * pending) / (d * N)
+    elif cfg.crossing:
         kin_k = state.kin[:, None] + jnp.cumsum(jnp.sum(new_pair**2 - vij_old**2, axis=(-1, -2)), axis=1)
         mom_k = state.mom[:, None] + jnp.cumsum(jnp.sum(new_pair - vij_old, axis=-2), axis=1)
         if cfg.noise:
@@ -146,7 +175,11 @@ def _step(cfg: Config, state: Ensemble, alpha, xi2, target, T_cross, n_stop):
         else:
             pending = dt(0)
         T_est = (kin_k - jnp.sum(mom_k * mom_k, axis=-1) / N + d * (1 - 1 / N) * pending) / (d * N)
-        crossed = (T_est < T_cross[:, None]) if cfg.crossing < 0 else (T_est > T_cross[:, None])
+    if cfg.crossing:
+        # Gaussian thermostat: the loop runs the co-moving velocities u = v e^{-gamma_G t} in the clock
+        # s = (e^{gamma_G t} - 1)/gamma_G (free cooling); the physical T is T_u (1 + gamma_G s)^2
+        T_phys = T_est * (1 + rate[:, None] * t_k) ** 2 if cfg.thermostat == "gaussian" else T_est
+        crossed = (T_phys < T_cross[:, None]) if cfg.crossing < 0 else (T_phys > T_cross[:, None])
         event = event | crossed
         if cfg.adapt_majorant:
             # Majorant re-adapted to the realisation's own T (a crossing stage has no synchronisation to do
@@ -155,6 +188,17 @@ def _step(cfg: Config, state: Ensemble, alpha, xi2, target, T_cross, n_stop):
             adapt = (T_est < _ADAPT_BAND**2 * Ta) | (T_est > Ta / _ADAPT_BAND**2)
             g_max_k = jnp.where(adapt, g_max_k * jnp.sqrt(jnp.maximum(T_est, 0) / Ta), g_max_k)
             event = event | adapt
+    schedule = cfg.thermostat == "gaussian" and not cfg.crossing
+    if schedule:
+        # Gaussian thermostat outside crossing stages: in a steady state the co-moving T_u falls as
+        # (1 + gamma_G s)^-2 between synchronisations, so g_max follows that schedule (same 10% band and
+        # bookkeeping as above) and the acceptance stays that of a steady state
+        T_est = 1 / (1 + rate[:, None] * t_k) ** 2
+        Ta = state.T_adapt[:, None]
+        adapt = T_est < _ADAPT_BAND**2 * Ta
+        g_max_k = jnp.where(adapt, g_max_k * jnp.sqrt(T_est / Ta), g_max_k)
+        event = event | adapt
+    adapting = (cfg.crossing and cfg.adapt_majorant) or schedule
 
     valid = base & (jnp.cumsum(event, axis=1, dtype=jnp.int32) - event == 0)  # a prefix: (R, K)
     L = jnp.sum(valid, axis=1, dtype=jnp.int32)
@@ -180,7 +224,7 @@ def _step(cfg: Config, state: Ensemble, alpha, xi2, target, T_cross, n_stop):
     gsig2 = gsig * gsig
     counter = state.counter + L.astype(jnp.uint32)
     changed = any_ & at_last(viol)
-    if cfg.crossing and cfg.adapt_majorant:
+    if adapting:
         adapt_last = any_ & at_last(adapt)
         changed = changed | adapt_last
     g_max = jnp.where(changed, at_last(g_max_k), state.g_max)
@@ -215,13 +259,13 @@ def _step(cfg: Config, state: Ensemble, alpha, xi2, target, T_cross, n_stop):
         changes["mom"] = jnp.where(
             any_[:, None], jnp.take_along_axis(mom_k, last[:, None, None], axis=1)[:, 0], state.mom
         )
-        if cfg.noise:
+        if cfg.noise or drag:
             changes["sig_sum"] = jnp.where(any_, at_last(sig_k), state.sig_sum)
         cr = any_ & at_last(crossed)
         done, t_stop = done | cr, jnp.where(cr, t_last, t_stop)
-        if cfg.adapt_majorant:
-            changes["T_adapt"] = jnp.where(adapt_last, at_last(T_est), state.T_adapt)
-            changes["n_adapt"] = state.n_adapt + adapt_last
+    if adapting:
+        changes["T_adapt"] = jnp.where(adapt_last, at_last(T_est), state.T_adapt)
+        changes["n_adapt"] = state.n_adapt + adapt_last
     if cfg.count_stop:
         rc = any_ & at_last(reached)
         done, t_stop = done | rc, jnp.where(rc, t_last, t_stop)
@@ -241,7 +285,7 @@ def eqx_replace(state, **changes):
     return eqx.tree_at(lambda s: [getattr(s, n) for n in names], state, [changes[n] for n in names])
 
 
-def _advance_group(state: Ensemble, alpha, xi2, target, T_cross, n_stop, max_iter, cfg: Config):
+def _advance_group(state: Ensemble, alpha, xi2, rate, target, T_cross, n_stop, max_iter, cfg: Config):
     def active_any(s):
         return jnp.any((~s.done) & (s.t <= target))
 
@@ -251,7 +295,7 @@ def _advance_group(state: Ensemble, alpha, xi2, target, T_cross, n_stop, max_ite
 
     def body(carry):
         s, it = carry
-        return _step(cfg, s, alpha, xi2, target, T_cross, n_stop), it + 1
+        return _step(cfg, s, alpha, xi2, rate, target, T_cross, n_stop), it + 1
 
     state, it = jax.lax.while_loop(cond, body, (state, jnp.asarray(0, jnp.int32)))
     return state, it, active_any(state)
@@ -262,6 +306,21 @@ def trace_counts() -> dict:
     return {"advance": eqx.debug.get_num_traces(_advance), "synchronise": eqx.debug.get_num_traces(_synchronise)}
 
 
+_LAG_LIMIT = 60.0  # 2 gamma t below this: e^{2 gamma t} of the drag bookkeeping stays finite in float32
+_LAG_MESSAGE = (
+    "a stage with drag that ends at a temperature crossing ran past 2 gamma t = 60 without crossing (the "
+    "crossing bookkeeping would overflow): the crossing is probably unreachable; check the target temperature"
+)
+
+
+def _check_lag(state, rate, cfg):
+    """Drag crossing stages track e^{2 gamma t_i} (engine._step): raise before it overflows."""
+    if not (cfg.thermostat == "drag" and cfg.crossing):
+        return state
+    t = eqx.error_if(state.t, jnp.any((~state.done) & (2 * rate * state.t > _LAG_LIMIT)), _LAG_MESSAGE)
+    return eqx_replace(state, t=t)
+
+
 def _check_counter(state, before):
     """Raise if the uint32 counter wrapped since `before` (a call draws far fewer than 2^32 candidates). The
     check guards the counter leaf alone: on the whole state, error_if's cond would copy every array."""
@@ -270,7 +329,7 @@ def _check_counter(state, before):
 
 
 @eqx.debug.assert_max_traces(max_traces=None)  # counts traces only: trace_counts()
-def _advance(state: Ensemble, alpha, xi2, target, T_cross, n_stop, max_iter, cfg: Config, groups: int = 1):
+def _advance(state: Ensemble, alpha, xi2, rate, target, T_cross, n_stop, max_iter, cfg: Config, groups: int = 1):
     """The candidate loop over `groups` consecutive blocks of realisations, one block after the other.
 
     Each block runs its own loop to completion (or `max_iter`), so its state stays in the core's cache
@@ -282,24 +341,24 @@ def _advance(state: Ensemble, alpha, xi2, target, T_cross, n_stop, max_iter, cfg
     alpha = jnp.asarray(alpha, dt)
     counter0 = state.counter
     if groups == 1:
-        state, it, more = _advance_group(state, alpha, xi2, target, T_cross, n_stop, max_iter, cfg)
-        return _check_counter(state, counter0), it[None], more
+        state, it, more = _advance_group(state, alpha, xi2, rate, target, T_cross, n_stop, max_iter, cfg)
+        return _check_lag(_check_counter(state, counter0), rate, cfg), it[None], more
 
     def split(x):
         return x.reshape((groups, x.shape[0] // groups) + x.shape[1:])
 
     def one(args):
-        st, x, tg, tc, ns = args
-        return _advance_group(st, alpha, x, tg, tc, ns, max_iter, cfg)
+        st, x, rt, tg, tc, ns = args
+        return _advance_group(st, alpha, x, rt, tg, tc, ns, max_iter, cfg)
 
-    per = (state, xi2, target, T_cross, n_stop)
+    per = (state, xi2, rate, target, T_cross, n_stop)
     state, it, more = jax.lax.map(one, jax.tree_util.tree_map(split, per))
     state = jax.tree_util.tree_map(lambda x: x.reshape((-1,) + x.shape[2:]), state)
-    return _check_counter(state, counter0), it, jnp.any(more)
+    return _check_lag(_check_counter(state, counter0), rate, cfg), it, jnp.any(more)
 
 
 @functools.partial(jax.jit, static_argnames=("cfg", "groups"))
-def advance(state: Ensemble, alpha, xi2, target, T_cross, n_stop, max_iter, *, cfg: Config, groups: int = 1):
+def advance(state: Ensemble, alpha, xi2, rate, target, T_cross, n_stop, max_iter, *, cfg: Config, groups: int = 1):
     """Run candidates until every realisation is past `target` (or crossed, or, with `cfg.count_stop`, has
     `n_stop` (R,) accepted collisions since the stage start), or `max_iter` iterations (per group of
     realisations: `groups` blocks of R / groups realisations, stepped one block after the other).
@@ -307,17 +366,17 @@ def advance(state: Ensemble, alpha, xi2, target, T_cross, n_stop, max_iter, *, c
     A pause at `max_iter` leaves the state exactly as if the loop had gone on:
     chunking never changes a trajectory. Returns (state, iterations per group (groups,), more).
     """
-    return _advance(state, alpha, xi2, target, T_cross, n_stop, max_iter, cfg, groups)
+    return _advance(state, alpha, xi2, rate, target, T_cross, n_stop, max_iter, cfg, groups)
 
 
 @functools.partial(jax.jit, static_argnames=("cfg",))
-def synchronise(state: Ensemble, xi2, t_sync, extra_var, *, cfg: Config):
+def synchronise(state: Ensemble, xi2, rate, t_sync, extra_var, *, cfg: Config):
     """Synchronise every realisation at internal `t_sync`: see `_synchronise`."""
-    return _synchronise(state, xi2, t_sync, extra_var, cfg)
+    return _synchronise(state, xi2, rate, t_sync, extra_var, cfg)
 
 
 @eqx.debug.assert_max_traces(max_traces=None)  # counts traces only: trace_counts()
-def _synchronise(state: Ensemble, xi2, t_sync, extra_var, cfg: Config):
+def _synchronise(state: Ensemble, xi2, rate, t_sync, extra_var, cfg: Config):
     """Bring every particle to internal time `t_sync` (R,), remove the centre-of-mass velocity,
     and renormalise so that the internal temperature is 1; the clock restarts at t_sync = 0.
 
@@ -328,13 +387,19 @@ def _synchronise(state: Ensemble, xi2, t_sync, extra_var, cfg: Config):
     counter0 = state.counter
     R, N, d1 = state.vs.shape
     d = d1 - 1
-    if cfg.noise:
-        # "kicks": the noise owed since the last kick is applied here, at this stage's xi (the drive may
-        # change after the sync), and the kick clock restarts at t_sync (t_base = 0 below).
-        level = thermostat.level_owed(state, xi2, t_sync) + extra_var
+    if cfg.thermostat == "drag":  # every particle brought from its last touch to t_sync (Ornstein-Uhlenbeck)
+        x2 = xi2 if cfg.noise else jnp.zeros_like(xi2)
+        v = thermostat.flush_drag(
+            state.vs[..., :d], state.vs[..., d], t_sync, x2, rate, extra_var, state.key, state.counter
+        )
     else:
-        level = state.sig_base + extra_var
-    v = thermostat.flush(state.vs[..., :d], state.vs[..., d], level, state.key, state.counter)
+        if cfg.noise:
+            # "kicks": the noise owed since the last kick is applied here, at this stage's xi (the drive may
+            # change after the sync), and the kick clock restarts at t_sync (t_base = 0 below).
+            level = thermostat.level_owed(state, xi2, t_sync) + extra_var
+        else:
+            level = state.sig_base + extra_var
+        v = thermostat.flush(state.vs[..., :d], state.vs[..., d], level, state.key, state.counter)
     v = v - jnp.mean(v, axis=1, keepdims=True)
     c2 = jnp.sum(v * v, axis=-1)  # (R, N)
     m2 = jnp.mean(c2, axis=1)
@@ -387,22 +452,22 @@ def sharded(mesh, axis: str = "r"):
 
     r, s = P(axis), P()
 
-    def adv(state, alpha, xi2, target, T_cross, n_stop, max_iter, *, cfg, groups=1):
-        def local(st, a, x, tg, tc, ns, mi):
-            st, it, more = _advance(st, a, x, tg, tc, ns, mi, cfg, groups)
+    def adv(state, alpha, xi2, rate, target, T_cross, n_stop, max_iter, *, cfg, groups=1):
+        def local(st, a, x, rt, tg, tc, ns, mi):
+            st, it, more = _advance(st, a, x, rt, tg, tc, ns, mi, cfg, groups)
             return st, it, more[None]
 
-        f = jax.shard_map(local, mesh=mesh, in_specs=(r, s, r, r, r, r, s), out_specs=(r, r, r), check_vma=False)
-        return f(state, alpha, xi2, target, T_cross, n_stop, max_iter)
+        f = jax.shard_map(local, mesh=mesh, in_specs=(r, s, r, r, r, r, r, s), out_specs=(r, r, r), check_vma=False)
+        return f(state, alpha, xi2, rate, target, T_cross, n_stop, max_iter)
 
-    def syn(state, xi2, t_sync, extra_var, *, cfg):
+    def syn(state, xi2, rate, t_sync, extra_var, *, cfg):
         f = jax.shard_map(
-            lambda st, x, ts, ev: _synchronise(st, x, ts, ev, cfg),
+            lambda st, x, rt, ts, ev: _synchronise(st, x, rt, ts, ev, cfg),
             mesh=mesh,
-            in_specs=(r, r, r, r),
+            in_specs=(r, r, r, r, r),
             out_specs=(r, r, r, r),
             check_vma=False,
         )
-        return f(state, xi2, t_sync, extra_var)
+        return f(state, xi2, rate, t_sync, extra_var)
 
     return (jax.jit(adv, static_argnames=("cfg", "groups")), jax.jit(syn, static_argnames=("cfg",)))

@@ -76,6 +76,8 @@ def save_run(path, *, programme, runner, records, calibration, result=None):
             "candidates_per_step": runner.block,
             # the majorant rule changes a crossing window at O(p/N): runs of two rules are not pooled
             "majorant": "follows T in crossing stages" if runner.base_cfg.adapt_majorant else "fixed",
+            # the bath (issue 14) where it is not white: white runs keep the experiment key of older files
+            **({} if runner.thermostat.kind == "white" else runner.thermostat.settings()),
         },
         "calibration": None
         if calibration is None

@@ -12,7 +12,7 @@ import time
 
 import numpy as np
 
-from .. import theory
+from .. import theory, thermostat_theory
 from ..measurements import CoolingResult, SteadyResult
 from ..precision import float64
 from . import observables as obs
@@ -38,10 +38,13 @@ def steady(
     progress=None,
     chunk=20000,
     kick_every=None,
+    thermostat=None,
+    temperature=None,
 ) -> SteadyResult:
     """Heated steady state: a2, a2_err, T, T_err with T in units of T_s of (1.11) (measured over `tau`
     after `relax_tau` of relaxation, both in the rescaled time (1.18)); also the bias-corrected a2 and theory.
-    Returns a `SteadyResult`."""
+    `thermostat` (docs/thermostats.md): white (default), gaussian (at gamma_G = 1) or drag (at the first-Sonine
+    drive of `temperature`, default 1; at alpha = 1 the times are in units of 1/gamma). Returns a `SteadyResult`."""
     t0 = time.perf_counter()
     r = Runner(  # the engine's construction checks alpha, dim, N, R, dtype and scheme, once
         alpha=alpha,
@@ -54,16 +57,26 @@ def steady(
         chunk=chunk,
         progress=progress,
         kick_every=kick_every,
+        thermostat=thermostat,
     )
-    alpha = r.alpha
-    if alpha >= 1:
-        raise ValueError("alpha must be < 1 for a heated steady state (an elastic driven gas heats forever)")
+    alpha, th = r.alpha, r.thermostat
+    if alpha >= 1 and not th.elastic_steady_state:
+        raise ValueError(
+            "alpha must be < 1 for a heated steady state (an elastic driven gas heats forever; "
+            "with thermostat drag alpha = 1 is allowed)"
+        )
+    if th.kind != "drag" and temperature is not None:
+        raise ValueError("temperature is the drag thermostat's (white and gaussian run at xi = 1, gamma_G = 1)")
+    if th.kind == "drag":
+        temperature = 1.0 if temperature is None else float(temperature)
+        if not (temperature > 0 and math.isfinite(temperature)):
+            raise ValueError(f"temperature must be > 0 and finite, got {temperature}")
     for name, x in (("tau", tau), ("relax-tau", relax_tau)):
         if not (x > 0 and math.isfinite(x)):
             raise ValueError(f"{name} must be > 0, got {x}")
     from .calibration import steady_series
 
-    T, a2, Ts_th, r = steady_series(r, tau=tau, relax_tau=relax_tau, dtau=dtau)
+    T, a2, Ts_th, r = steady_series(r, tau=tau, relax_tau=relax_tau, dtau=dtau, T_s=temperature)
     Tm, Te = obs.mean_err(T.mean(axis=1))
     am, ae = obs.mean_err(a2.mean(axis=1))
     if r.interrupted:  # Ctrl-C during sampling: the outputs taken so far, flagged
@@ -74,7 +87,9 @@ def steady(
         T=float(Tm),
         T_err=float(Te),
         a2_bias_corrected=float(obs.bias_corrected_a2(am, dim, particles)),
-        a2_theory=float(theory.a2_steady(alpha, dim)),
+        a2_theory=float(
+            theory.a2_steady(alpha, dim) if th.kind == "white" else thermostat_theory.steady_a2(Ts_th, alpha, dim, th)
+        ),
         c=float(Tm * Ts_th),
         c_err=float(Te * Ts_th),
         alpha=alpha,
@@ -91,6 +106,9 @@ def steady(
         majorant_violations=r.majorant_violations(),
         interrupted=bool(r.interrupted),
         wall_s=time.perf_counter() - t0,
+        thermostat=th.kind,
+        drag=th.drag,
+        T_s_theory=Ts_th,
     )
 
 

@@ -31,21 +31,28 @@ __all__ = ["run_programme", "execute", "kovacs_result"]
 
 
 @float64
-def execute(programme: Programme, runner: Runner, c: float | None):
+def execute(programme: Programme, runner: Runner, c: float | None, calibration_at=None):
     """Run `programme` on `runner` (already constructed) through the one interpreter, with T_s = c xi^(4/3).
 
     Returns one record per stage run (the inserted relaxation of a `SteadyState` first):
     {"name", "T_s", "t", "T" (R, K), "a2" (R, K), "s" (R, K), "gs2" (R, K), "t_end" (R,), "a2_start" (R,),
     "inserted"} (outputs only; see `granular_jax.dsmc.backend` for the programme's semantics)."""
-    return run_stages(programme, DSMCEngine(runner, c))
+    return run_stages(programme, DSMCEngine(runner, c, calibration_at))
 
 
-def _get_calibration(calibration, *, alpha, dim, particles, scheme, dtype, progress, **cal_kw):
+def _get_calibration(calibration, *, alpha, dim, particles, scheme, dtype, progress, thermostat=None, **cal_kw):
     if alpha >= 1:
         return None
     if calibration is None:
         calibration = calibrate(
-            alpha=alpha, dim=dim, particles=particles, scheme=scheme, dtype=dtype, progress=progress, **cal_kw
+            alpha=alpha,
+            dim=dim,
+            particles=particles,
+            scheme=scheme,
+            dtype=dtype,
+            progress=progress,
+            thermostat=thermostat,
+            **cal_kw,
         )
     for k in ("c", "c_err", "a2_steady", "a2_steady_err"):
         if k not in calibration:
@@ -75,6 +82,7 @@ def run_programme(
     devices=None,
     group_size=None,
     candidates_per_step=None,
+    thermostat=None,
 ) -> KovacsResult:
     """Run a Kovacs-type programme with DSMC and return the final stage's outputs as a `KovacsResult`.
 
@@ -94,6 +102,9 @@ def run_programme(
       together on a device (default sized to the cache). Per-realisation results are identical whatever
       the devices, the group size or the realisation count. `candidates_per_step`: K of the exact block
       scheme (default `runner.default_block(N)`; every K runs the same one-pair process).
+    - `thermostat`: a `granular_jax.thermostats.Thermostat` (default white noise; docs/thermostats.md). With
+      drag, each drive's T_s is calibrated where the programme first sets it (cached), and the result's
+      calibration is the final drive's.
 
     beta - 1 = sqrt(T_s / <T>) - 1 from ensemble-mean T; `beta_minus_1_err` is the jackknife error
     combined with c_err/(2c); `extremum` from a fit with bootstrap errors; A2_ini = a2(t_w)/a2_s from
@@ -116,7 +127,9 @@ def run_programme(
         devices=devices,
         group_size=group_size,
         candidates_per_step=candidates_per_step,
+        thermostat=thermostat,
     )
+    th = runner.thermostat
     from .calibration import realisations_for_run
 
     # sized from this run by default, so the calibration's error stays under ~0.4 of the run's own
@@ -127,21 +140,23 @@ def run_programme(
     )
     if calibration_tau is not None:
         cal_kw["tau"] = calibration_tau
-    cal = _get_calibration(
-        calibration,
-        alpha=runner.alpha,
-        dim=runner.dim,
-        particles=runner.N,
-        scheme=scheme,
-        dtype=dtype,
-        progress=runner.progress,
-        **cal_kw,
-    )
-    c = None if cal is None else cal["c"]
+    common = dict(dim=runner.dim, particles=runner.N, scheme=scheme, dtype=dtype, progress=runner.progress)
+    if th.kind == "drag":  # no power law T_s(xi): a calibration per drive (T_s), made when the drive is set
+        if calibration is not None:
+            raise ProgrammeError("calibration cannot be given with drag (the engine calibrates each drive's T_s)")
+        cal, c = None, None
+
+        def calibration_at(T_s):
+            return dict(calibrate(alpha=runner.alpha, thermostat=th, T_s=T_s, **common, **cal_kw))
+    else:
+        cal = _get_calibration(calibration, alpha=runner.alpha, thermostat=th, **common, **cal_kw)
+        c, calibration_at = (None if cal is None else cal["c"]), None
     t_start = time.perf_counter()
-    records = execute(programme, runner, c)
+    records = execute(programme, runner, c, calibration_at)
     wall = time.perf_counter() - t_start
     final = records[-1]
+    if calibration_at is not None and _final_T_s(programme, final) > 0:
+        cal = calibration_at(_final_T_s(programme, final))  # cached: the final drive's
     if len(records) < len(programme.stages) + (isinstance(programme.initial, SteadyState)):
         # interrupted before the final stage: no curve (a window's records are not the final stage's)
         final = dict(
@@ -203,6 +218,7 @@ def kovacs_result(final, programme, runner, cal, *, n_boot=100, wall=None, compl
         "seed": runner.seed,
         "dtype": runner.dtype,
         "scheme": runner.scheme,
+        **runner.thermostat.settings(),  # "thermostat", "drag"
         "alpha": a,
         "dim": d,
         "T_s_final": T_s,

@@ -19,6 +19,7 @@ import numpy as np
 
 from ..cores import default_devices
 from ..precision import float64
+from ..thermostats import check_thermostat
 from . import engine, rng
 from .collisions import beta1
 from .initial import generator, maxwellian, sonine_or_gamma
@@ -54,6 +55,7 @@ class Runner:
         group_size=None,
         adapt_majorant=True,
         candidates_per_step=None,
+        thermostat=None,
     ):
         """`kick_every`: the "kicks" scheme's interval N_c in accepted collisions (default the paper's
         max(1, round(N/1000))); ignored by "lazy".
@@ -68,11 +70,18 @@ class Runner:
         stage that ends at a temperature crossing, g_max follows each realisation's own T (default; False
         keeps it fixed until the next synchronisation). `candidates_per_step`: K, the block of candidates
         each realisation draws per loop iteration (default `default_block(N)`); every K gives the same
-        candidate sequence and outcomes as K = 1 (engine._step)."""
+        candidate sequence and outcomes as K = 1 (engine._step). `thermostat`: a `Thermostat` (default white
+        noise; "drag" and "gaussian" need scheme "lazy"); `set_drive` then takes its drive parameter."""
         # the engine's construction is where its parameters are checked, once, and converted
         self.alpha = check_settings(
             alpha=alpha, dim=dim, particles=particles, realisations=realisations, dtype=dtype, scheme=scheme
         )
+        self.thermostat = check_thermostat(thermostat)
+        if self.thermostat.kind != "white" and scheme != "lazy":
+            raise ValueError(
+                f"scheme {scheme!r} is the white-noise thermostat's (the paper's kicks); "
+                f"thermostat {self.thermostat.kind!r} needs scheme 'lazy'"
+            )
         self.dim = int(dim)
         self.N = int(particles)
         self.R = int(realisations)
@@ -92,6 +101,7 @@ class Runner:
             kick_every=_kick_every(kick_every, self.N),
             dtype=dtype,
             adapt_majorant=bool(adapt_majorant),
+            thermostat=self.thermostat.kind,
         )
         self._setup_devices(devices)
         self._setup_groups(group_size)
@@ -102,7 +112,8 @@ class Runner:
         self.state = None
         self.scale = np.ones(self.R)  # physical v = scale * internal v
         self.t0 = np.zeros(self.R)  # stage-relative physical time of the internal clock's zero
-        self.xi2 = 0.0  # physical drive xi^2
+        self.xi2 = 0.0  # physical drive xi^2 (thermostats white and drag)
+        self.gamma_G = 0.0  # physical drive gamma_G (thermostat gaussian)
         self.T = None  # last measured physical T per realisation
         self.a2 = None
         self.candidates = 0
@@ -186,9 +197,28 @@ class Runner:
 
     @float64
     def set_drive(self, xi2):
+        """The drive parameter of the thermostat: xi^2 ("white", "drag": the friction is the thermostat's) or
+        gamma_G ("gaussian")."""
+        name = "gamma_G" if self.thermostat.kind == "gaussian" else "xi^2"
         if not (xi2 >= 0 and math.isfinite(xi2)):
-            raise ValueError(f"drive xi^2 must be finite and >= 0, got {xi2}")
-        self.xi2 = float(xi2)
+            raise ValueError(f"drive {name} must be finite and >= 0, got {xi2}")
+        if self.thermostat.kind == "gaussian":
+            self.gamma_G = float(xi2)
+        else:
+            self.xi2 = float(xi2)
+
+    def _rate_int(self):
+        """gamma (drag) or gamma_G (gaussian) in internal units (a rate: internal time is t x scale)."""
+        g = {"white": 0.0, "drag": self.thermostat.drag, "gaussian": self.gamma_G}[self.thermostat.kind]
+        return jnp.asarray(self._pad(g / self.scale), self.np_dtype)
+
+    def _clock(self, dt_phys):
+        """Internal loop clock of a stage-relative physical interval: t x scale, or under the Gaussian
+        thermostat the co-moving clock s = (e^{gamma_G t} - 1)/gamma_G x scale (engine: free cooling in s)."""
+        g = self.gamma_G if self.thermostat.kind == "gaussian" else 0.0
+        dt_phys = np.asarray(dt_phys, float)
+        s = dt_phys if g == 0 else np.where(np.isinf(dt_phys), np.inf, np.expm1(g * dt_phys) / g)
+        return s * self.scale
 
     def _cfg(self, crossing=0, count_stop=False):
         import dataclasses
@@ -215,19 +245,19 @@ class Runner:
         (each realisation then stops right after that collision: `sync(None)` synchronises there)."""
         cfg = self._cfg(crossing, count_stop=n_stop is not None)
         tt = np.broadcast_to(np.asarray(t_target, float), (self.R,))
-        target = np.where(np.isinf(tt), np.inf, (tt - self.t0) * self.scale)
+        target = np.where(np.isinf(tt), np.inf, self._clock(tt - self.t0))
         target = jnp.asarray(self._pad(target), self.np_dtype)
         Tc = np.zeros(self.R) if T_cross is None else np.asarray(T_cross, float) / self.scale**2
         Tc = jnp.asarray(self._pad(np.broadcast_to(Tc, (self.R,))), self.np_dtype)
         alpha = jnp.asarray(self.alpha, self.np_dtype)
-        xi2 = self._xi2_int()
+        xi2, rate = self._xi2_int(), self._rate_int()
         max_iter = jnp.asarray(max(1, self.chunk // self.groups), jnp.int32)  # `chunk` iterations per call
         ns = jnp.full((self.Rp,), np.iinfo(np.int32).max if n_stop is None else int(n_stop), jnp.int32)
         c0 = self.counts()[0]
         try:
             while True:
                 self.state, it, more = self._advance(
-                    self.state, alpha, xi2, target, Tc, ns, max_iter, cfg=cfg, groups=self.groups
+                    self.state, alpha, xi2, rate, target, Tc, ns, max_iter, cfg=cfg, groups=self.groups
                 )
                 it = np.asarray(it).reshape(-1)  # loop iterations of each group (devices x groups)
                 if bar is not None:
@@ -249,21 +279,29 @@ class Runner:
         if t_sync is None:
             t_int = np.asarray(s.t_stop, float)[:R]
         else:
-            t_int = (np.broadcast_to(np.asarray(t_sync, float), (self.R,)) - self.t0) * self.scale
+            t_int = self._clock(np.broadcast_to(np.asarray(t_sync, float), (self.R,)) - self.t0)
         gs2 = np.asarray(s.gs2, float)[:R] * self.scale**2
         n_acc = np.asarray(s.n_acc)[:R]
         ev = np.zeros(self.R) if extra_var is None else np.asarray(extra_var, float) / self.scale**2
+        # Gaussian thermostat: the loop's velocities are v e^{-gamma_G t}, its clock s; at the sync
+        # e^{gamma_G t} = 1 + gamma_G s and t = ln(1 + gamma_G s)/gamma_G (1 and s elsewhere)
+        g = self.gamma_G if self.thermostat.kind == "gaussian" else 0.0
+        s_phys = t_int / self.scale
+        grow = 1 + g * s_phys
+        dt_phys = s_phys if g == 0 else np.log1p(g * s_phys) / g
+        gs2 = gs2 * grow**2  # (approximate under "gaussian": every collision counted at the sync's factor)
         self.state, lam, T_int, a2 = self._synchronise(
             s,
             self._xi2_int(),
+            self._rate_int(),
             jnp.asarray(self._pad(t_int), self.np_dtype),
             jnp.asarray(self._pad(ev), self.np_dtype),
             cfg=cfg,
         )
         T_int = np.asarray(T_int, float)[:R]
-        T = T_int * self.scale**2
-        self.t0 = self.t0 + t_int / self.scale
-        self.scale = self.scale * np.sqrt(T_int)
+        T = T_int * (self.scale * grow) ** 2
+        self.t0 = self.t0 + dt_phys
+        self.scale = self.scale * grow * np.sqrt(T_int)
         self.T = T
         self.a2 = np.asarray(a2, float)[:R]
         return {"T": T, "a2": self.a2, "n_acc": n_acc, "gs2": gs2, "t": self.t0.copy()}

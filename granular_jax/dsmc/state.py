@@ -20,6 +20,7 @@ import jax.numpy as jnp
 __all__ = ["Config", "Ensemble", "SCHEMES"]
 
 SCHEMES = ("lazy", "kicks")
+THERMOSTATS = ("white", "drag", "gaussian")  # thermostats.THERMOSTATS (kernels import no description)
 
 
 @dataclass(frozen=True)
@@ -35,6 +36,11 @@ class Config:
       (outputs on a grid of collisions per particle s = 2 n_acc / N).
     - `adapt_majorant`: in crossing stages, g_max follows the realisation's tracked T (engine.py);
       False keeps it fixed between synchronisations (the engine before issue 11, for comparison).
+    - `thermostat` (issue 14, docs/thermostats.md): "white" (the paper's); "drag" (noise plus friction
+      -gamma v, `rate` = gamma: each touched particle takes the exact Ornstein-Uhlenbeck step from its last
+      touch, whose time column d of `vs` then holds); "gaussian" (force +gamma_G v, `rate` = gamma_G: the
+      loop runs the co-moving velocities in the clock s = (e^{gamma_G t} - 1)/gamma_G, i.e. free cooling, and
+      the host maps the times; only the crossing test needs the factor (1 + gamma_G s)^2).
     """
 
     particles: int
@@ -46,6 +52,7 @@ class Config:
     kick_every: int = 1
     dtype: str = "float32"
     adapt_majorant: bool = True
+    thermostat: str = "white"
 
     def __post_init__(self):
         if self.dim not in (2, 3):
@@ -54,6 +61,10 @@ class Config:
             raise ValueError(f"particles must be >= 2, got {self.particles}")
         if self.scheme not in SCHEMES:
             raise ValueError(f"scheme must be one of {SCHEMES}, got {self.scheme!r}")
+        if self.thermostat not in THERMOSTATS:
+            raise ValueError(f"thermostat must be one of {THERMOSTATS}, got {self.thermostat!r}")
+        if self.thermostat != "white" and self.scheme != "lazy":
+            raise ValueError(f"thermostat {self.thermostat!r} needs scheme 'lazy', got {self.scheme!r}")
         if self.dtype not in ("float32", "float64"):
             raise ValueError(f"dtype must be float32 or float64, got {self.dtype!r}")
 
@@ -68,6 +79,7 @@ class Ensemble(eqx.Module):
     """
 
     vs: jax.Array  # (R, N, d + 1): internal velocities [..., :d] and the noise level received [..., d]
+    # (thermostat "drag": [..., d] is the internal time of the particle's last touch instead)
     sig_base: jax.Array  # (R,)
     t_base: jax.Array  # (R,)
     t: jax.Array  # (R,) internal time of the next candidate, from the last sync: t_ref + k_cand * dt(g_max)
@@ -84,7 +96,7 @@ class Ensemble(eqx.Module):
     gs2: jax.Array  # (R,) sum of (g.sigma)^2 over accepted collisions since the last sync
     kin: jax.Array  # (R,) sum |v|^2 (tracked only in crossing stages)
     mom: jax.Array  # (R, d) sum v (tracked only in crossing stages)
-    sig_sum: jax.Array  # (R,) sum_i sig_i (tracked only in crossing stages)
+    sig_sum: jax.Array  # (R,) sum_i sig_i (tracked only in crossing stages; "drag": sum_i (e^{2 gamma t_i} - 1))
     done: jax.Array  # (R,) bool: crossed (or reached its collision count)
     t_stop: jax.Array  # (R,) internal time of the crossing (or of the collision that reached the count)
     T_adapt: jax.Array  # (R,) tracked internal T at the last majorant adaptation (crossing stages)

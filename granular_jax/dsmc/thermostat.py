@@ -34,7 +34,7 @@ import jax.numpy as jnp
 
 from . import rng
 
-__all__ = ["level_at", "level_owed", "kick_every", "kicks_T_s_shift", "flush"]
+__all__ = ["level_at", "level_owed", "kick_every", "kicks_T_s_shift", "flush", "flush_drag"]
 
 # Lanes 0..15 of a counter belong to the collision step; a flush uses 16 + (particle, component).
 FLUSH_LANE0 = 16
@@ -74,15 +74,28 @@ def level_owed(state, xi2, t):
     return state.sig_base + xi2 * (t - state.t_base)
 
 
-def flush(v, sig_i, level, key, counter):
-    """Bring every particle to `level` (R,): v += sqrt(level - sig_i) N(0, 1) per component."""
+def _flush_normals(v, key, counter):
+    """(R, N, d) standard normals of a synchronisation's flush (lanes FLUSH_LANE0 + ...)."""
     R, N, d = v.shape
-    dt = v.dtype.type
     n = N * d
     npair = (n + 1) // 2
     lanes = FLUSH_LANE0 + jnp.arange(2 * npair, dtype=jnp.uint32)
     w = rng.words(key, counter, lanes)  # (R, 2 npair)
-    z0, z1 = rng.normal_pairs(w[:, :npair], w[:, npair:], dt)
-    z = jnp.concatenate([z0, z1], axis=1)[:, :n].reshape(R, N, d)
+    z0, z1 = rng.normal_pairs(w[:, :npair], w[:, npair:], v.dtype.type)
+    return jnp.concatenate([z0, z1], axis=1)[:, :n].reshape(R, N, d)
+
+
+def flush(v, sig_i, level, key, counter):
+    """Bring every particle to `level` (R,): v += sqrt(level - sig_i) N(0, 1) per component."""
     amp = jnp.sqrt(jnp.maximum(level[:, None] - sig_i, 0))
-    return v + amp[..., None] * z
+    return v + amp[..., None] * _flush_normals(v, key, counter)
+
+
+def flush_drag(v, t_i, t_sync, xi2, rate, extra_var, key, counter):
+    """Friction + noise ("drag"): bring every particle from its last touch `t_i` (R, N) to `t_sync` (R,) by the
+    exact Ornstein-Uhlenbeck transition, v -> e^{-g lag} v + sqrt(xi^2 (1 - e^{-2 g lag}) / (2 g)) N(0, 1)
+    (docs/thermostats.md), plus an instantaneous kick of variance `extra_var` (R,)."""
+    lag = jnp.maximum(t_sync[:, None] - t_i, 0)
+    g = rate[:, None]
+    var = xi2[:, None] * (-jnp.expm1(-2 * g * lag)) / (2 * g) + extra_var[:, None]
+    return v * jnp.exp(-g * lag)[..., None] + jnp.sqrt(var)[..., None] * _flush_normals(v, key, counter)
