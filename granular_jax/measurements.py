@@ -54,8 +54,11 @@ class SteadyResult(_Measurement):
     0.25 tau); `*_err` are standard errors across the (independent) realisations.
 
     - `a2`, `a2_err`: excess kurtosis (1.5), the per-realisation estimator (its O(1/N) bias included).
+    - `a3`, `a3_err`: third Sonine coefficient, <c^6>/<c^6>_M = 1 + 3 a2 - a3 (`dsmc.observables`, a3-def), the
+      per-realisation estimator (its bias, Eq. a3-bias, included).
     - `T`, `T_err`: temperature in units of the first-Sonine T_s of (1.11) at xi = 1.
     - `a2_bias_corrected`: `a2` with the estimator's O(1/N) bias removed, to compare with (1.10).
+    - `a3_bias_corrected`: `a3` with the estimated bias (a3-bias) removed (a4 taken as 0).
     - `a2_theory`: first-Sonine a2_s, Eq. (1.10).
     - `c`, `c_err`: the measured T_s = c xi^(4/3), i.e. T_s at xi = 1 (physical temperature units).
     - `alpha`, `dim`, `particles`, `realisations`, `seed`, `dtype`, `scheme`: the run's settings.
@@ -70,9 +73,12 @@ class SteadyResult(_Measurement):
 
     a2: float
     a2_err: float
+    a3: float
+    a3_err: float
     T: float
     T_err: float
     a2_bias_corrected: float
+    a3_bias_corrected: float
     a2_theory: float
     c: float
     c_err: float
@@ -101,11 +107,13 @@ class CoolingResult(_Measurement):
     realisations; `*_err` are standard errors across them.
 
     - `a2`, `a2_err`: excess kurtosis (1.5) in the HCS, the per-realisation estimator, time-averaged.
+    - `a3`, `a3_err`: third Sonine coefficient in the HCS (as in `SteadyResult`), time-averaged.
     - `cooling_rate`, `cooling_rate_err`: -d ln T / ds (Haff's law), least squares of ln T_r on s_r.
     - `cooling_rate_collisions`, `..._err`: (1 - alpha^2) <(g.sigma)^2> / (4 d T) over the accepted collisions.
     - `cooling_rate_sonine`: first-Sonine form (1 - alpha^2)/d (1 + 3 a2/16)/(1 - a2/16) at the bias-corrected a2;
       `cooling_rate_sonine_finite_N`: the same times N/(N - 1) (pairs about the centre of mass).
     - `a2_bias_corrected`: `a2` with the estimator's O(1/N) bias removed; `a2_hcs_theory`: Eq. (eq:a2hcs).
+    - `a3_bias_corrected`: `a3` with the estimated bias (a3-bias) removed (a4 taken as 0).
     - `energy_balance`: largest relative mismatch between an output interval's drop of T and the counted
       collisional loss (a bookkeeping check: rounding level).
     - `alpha`, `dim`, `particles`, `realisations`, `seed`, `dtype`: the run's settings.
@@ -115,6 +123,8 @@ class CoolingResult(_Measurement):
 
     a2: float
     a2_err: float
+    a3: float
+    a3_err: float
     cooling_rate: float
     cooling_rate_err: float
     cooling_rate_collisions: float
@@ -122,6 +132,7 @@ class CoolingResult(_Measurement):
     cooling_rate_sonine: float
     cooling_rate_sonine_finite_N: float
     a2_bias_corrected: float
+    a3_bias_corrected: float
     a2_hcs_theory: float
     energy_balance: float
     alpha: float

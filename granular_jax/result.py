@@ -58,6 +58,8 @@ class KovacsResult:
     - `extremum`: {"tau", "beta_minus_1"} of the hump (plus errors for DSMC).
     - `*_err`: standard errors (None for deterministic engines).
     - `meta`: engine, parameters, the programme, which limits were used.
+    - `a3`, `a3_err`: third Sonine coefficient, <c^6>/<c^6>_M = 1 + 3 a2 - a3, on the grid, and its error
+      (DSMC only; None, and absent from the JSON, for the other engines).
 
     Immutable (fields cannot be reassigned; the arrays and `meta` are the engine's own, not copies).
     """
@@ -73,6 +75,8 @@ class KovacsResult:
     A2_ini_err: float | None = None
     T: np.ndarray | None = None
     meta: dict = field(default_factory=dict)
+    a3: np.ndarray | None = None
+    a3_err: np.ndarray | None = None
 
     def to_dict(self) -> dict:
         d = {
@@ -89,6 +93,10 @@ class KovacsResult:
             d["a2_err"] = self.a2_err
         if self.A2_ini_err is not None:
             d["A2_ini_err"] = self.A2_ini_err
+        if self.a3 is not None:
+            d["a3"] = self.a3
+        if self.a3_err is not None:
+            d["a3_err"] = self.a3_err
         d.update(self.meta)
         return to_json_value(d)
 

@@ -110,10 +110,12 @@ class DSMCEngine(Engine):
             "t": [],
             "T": [],
             "a2": [],
+            "a3": [],
             "s": [],
             "gs2": [],
             "inserted": inserted,
             "a2_start": np.asarray(r.a2, float).copy(),
+            "a3_start": np.asarray(r.a3, float).copy(),
         }
         self._bar = progress_bar(r.progress, stage.name or "stage")
         return rec
@@ -176,13 +178,20 @@ class DSMCEngine(Engine):
         r = self.runner
         if self._bar is not None:
             self._bar.close()
-        for k in ("T", "a2", "s", "gs2"):
+        for k in ("T", "a2", "a3", "s", "gs2"):
             rec[k] = np.asarray(rec[k]).T.reshape(r.R, -1) if rec[k] else np.zeros((r.R, 0))
         # (K,) on a time grid; (R, K) on a grid in s (each realisation reaches s_k at its own time)
         rec["t"] = np.asarray(rec["t"]).T.reshape(r.R, -1) if rec.get("by_count") else np.asarray(rec["t"])
 
     def _record(self, rec, t, m):
         """Append one output, all keys at once (an interrupt cannot leave the lists of unequal length)."""
-        row = {"t": t, "T": m["T"], "a2": m["a2"], "gs2": m["gs2"], "s": 2.0 * m["n_acc"] / self.runner.N}
+        row = {
+            "t": t,
+            "T": m["T"],
+            "a2": m["a2"],
+            "a3": m["a3"],
+            "gs2": m["gs2"],
+            "s": 2.0 * m["n_acc"] / self.runner.N,
+        }
         for k, v in row.items():
             rec[k].append(v)

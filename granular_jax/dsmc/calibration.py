@@ -66,9 +66,10 @@ def _key(**kw):
     return json.dumps(kw, sort_keys=True)
 
 
-def steady_series(r: Runner, *, tau, relax_tau, dtau):
+def steady_series(r: Runner, *, tau, relax_tau, dtau, with_a3=False):
     """Per-realisation time series of T (in units of T_s(xi=1) of (1.11)) and a2 in the steady state at xi = 1,
-    sampled on the runner `r` (fresh: its construction checked the settings)."""
+    sampled on the runner `r` (fresh: its construction checked the settings). Returns (T, a2, Ts_th, r), or
+    (T, a2, Ts_th, r, a3) `with_a3`."""
     Ts_th = float(theory.steady_temperature(1.0, r.alpha, r.dim))
     t_of_tau = float(theory.t_of_tau(1.0, Ts_th, r.alpha, r.dim))  # t per unit tau, (1.18)
     r.init_velocities("maxwellian", T=Ts_th)
@@ -78,7 +79,7 @@ def steady_series(r: Runner, *, tau, relax_tau, dtau):
     r.sync(relax_tau * t_of_tau)
     r.start_stage()
     n = max(1, int(round(tau / dtau)))
-    Ts, a2s = [], []
+    Ts, a2s, a3s = [], [], []
     bar = progress_bar(r.progress, "steady state", total=n, unit=" output")
     try:
         for k in range(1, n + 1):
@@ -87,6 +88,7 @@ def steady_series(r: Runner, *, tau, relax_tau, dtau):
             m = r.sync(t)
             Ts.append(m["T"] / Ts_th)
             a2s.append(m["a2"])
+            a3s.append(m["a3"])
             if bar is not None:
                 bar.update(1)
     except KeyboardInterrupt:
@@ -97,6 +99,9 @@ def steady_series(r: Runner, *, tau, relax_tau, dtau):
     finally:
         if bar is not None:
             bar.close()
+    if with_a3:
+        k = min(len(Ts), len(a2s), len(a3s))  # an interrupt between the appends leaves one output short
+        return np.asarray(Ts[:k]).T, np.asarray(a2s[:k]).T, Ts_th, r, np.asarray(a3s[:k]).T
     return np.asarray(Ts).T, np.asarray(a2s).T, Ts_th, r
 
 

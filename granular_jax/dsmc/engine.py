@@ -322,8 +322,8 @@ def _synchronise(state: Ensemble, xi2, t_sync, extra_var, cfg: Config):
     and renormalise so that the internal temperature is 1; the clock restarts at t_sync = 0.
 
     `extra_var` (R,) adds an instantaneous Gaussian kick (internal variance per component).
-    Returns (state, lam, T_int, m4_ratio) with lam the velocity factor applied
-    (physical scale must be divided by lam) and T_int, a2 measured before renormalising.
+    Returns (state, lam, T_int, a2, a3) with lam the velocity factor applied
+    (physical scale must be divided by lam) and T_int, a2, a3 measured before renormalising.
     """
     counter0 = state.counter
     R, N, d1 = state.vs.shape
@@ -341,6 +341,11 @@ def _synchronise(state: Ensemble, xi2, t_sync, extra_var, cfg: Config):
     m4 = jnp.mean(c2 * c2, axis=1)
     T_int = m2 / d
     a2 = (d / (d + 2)) * m4 / (m2 * m2) - 1
+    # a3 from <c^6>/<c^6>_M = 1 + 3 a2 - a3 (observables.py, Eq. a3-def), <|v|^6>_M = d(d+2)(d+4) T^3, on its own
+    # copy of v: sharing c2 with the lines above changed how XLA fuses them, and a2 in its last bits
+    cb = jnp.sum(jnp.square(jax.lax.optimization_barrier(v)), axis=-1)
+    mb2, mb4, mb6 = (jnp.mean(cb**k, axis=1) for k in (1, 2, 3))
+    a3 = 1 + 3 * ((d / (d + 2)) * mb4 / (mb2 * mb2) - 1) - (d * d / ((d + 2) * (d + 4))) * mb6 / (mb2 * mb2 * mb2)
     lam = 1 / jnp.sqrt(T_int)
     v = v * lam[:, None, None]
     z = jnp.zeros((R,), v.dtype)
@@ -369,7 +374,7 @@ def _synchronise(state: Ensemble, xi2, t_sync, extra_var, cfg: Config):
         T_adapt=jnp.ones((R,), v.dtype),  # the internal T after renormalising
         **extra,
     )
-    return _check_counter(state, counter0), lam, T_int, a2
+    return _check_counter(state, counter0), lam, T_int, a2, a3
 
 
 @functools.lru_cache(maxsize=None)
@@ -400,7 +405,7 @@ def sharded(mesh, axis: str = "r"):
             lambda st, x, ts, ev: _synchronise(st, x, ts, ev, cfg),
             mesh=mesh,
             in_specs=(r, r, r, r),
-            out_specs=(r, r, r, r),
+            out_specs=(r, r, r, r, r),
             check_vma=False,
         )
         return f(state, xi2, t_sync, extra_var)

@@ -1,6 +1,6 @@
 """Ensemble statistics of a Kovacs run from per-realisation arrays.
 
-beta - 1 (1.12) with jackknife errors, a2 and its error, A2_ini = a2(t_w)/a2_s
+beta - 1 (1.12) with jackknife errors, a2 and a3 (`observables`, a3-def) and their errors, A2_ini = a2(t_w)/a2_s
 (bias-corrected, see ../shared/NOTES.md and `observables`), and the hump's
 extremum (fit with bootstrap errors, `extremum`). The calibrated c shifts every
 beta - 1 by c_err/(2c): that error is added in quadrature here.
@@ -29,10 +29,10 @@ _NO_EXTREMUM = {
 }
 
 
-def kovacs_statistics(tau, T, a2, T_s, cal, *, dim, particles, a2_w=None, n_boot=100):
+def kovacs_statistics(tau, T, a2, T_s, cal, *, dim, particles, a2_w=None, n_boot=100, a3=None):
     """Means and errors of one ensemble. tau (K,), T and a2 (R, K), T_s of the final drive,
     cal {c, c_err, a2_steady, a2_steady_err} or None, a2_w (R,) per-realisation a2 at t_w
-    (default: the first output)."""
+    (default: the first output), a3 (R, K) or None (a saved run without it: "a3", "a3_err" None)."""
     d, N = dim, particles
     K = np.size(tau)
     c_rel = 0.0 if cal is None else cal["c_err"] / cal["c"] / 2
@@ -43,6 +43,9 @@ def kovacs_statistics(tau, T, a2, T_s, cal, *, dim, particles, a2_w=None, n_boot
         Tm, Te = obs.mean_err(T)
     else:
         b = b_err = a2m = a2e = Tm = Te = np.zeros(0)
+    a3m = a3e = None
+    if a3 is not None:
+        a3m, a3e = obs.mean_err(a3) if K else (np.zeros(0), np.zeros(0))
     if a2_w is None and K:
         a2_w = np.asarray(a2)[:, 0]
     a2_ini, a2_ini_e = obs.mean_err(a2_w) if a2_w is not None else (None, None)
@@ -81,6 +84,8 @@ def kovacs_statistics(tau, T, a2, T_s, cal, *, dim, particles, a2_w=None, n_boot
         "beta_minus_1_err": b_err,
         "a2": a2m,
         "a2_err": a2e,
+        "a3": a3m,
+        "a3_err": a3e,
         "T": Tm,
         "T_err": Te,
         "a2_ini": a2_ini,
@@ -116,5 +121,6 @@ def pooled_statistics(paths, *, n_boot=100):
         dim=st["dim"],
         particles=st["particles"],
         n_boot=n_boot,
+        a3=arrays.get(f"stage{k}_a3"),
     )
     return tau, stats, headers

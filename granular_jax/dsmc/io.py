@@ -9,7 +9,9 @@ Layout (numpy `.npz`, readable with `numpy.load(path, allow_pickle=False)`):
 - per stage k with outputs: `stage{k}_t` (K,) physical time from the stage start per output
   ((R, K), each realisation's own time, for a grid in collisions per particle s),
   `stage{k}_T` (R, K) per-realisation temperature, `stage{k}_a2` (R, K) per-realisation a2
-  estimator, `stage{k}_s` (R, K) collisions per particle since the stage start.
+  estimator, `stage{k}_a3` (R, K) per-realisation a3 estimator (`observables`, a3-def; absent from
+  files written before it was measured: those still load, without a3), `stage{k}_s` (R, K) collisions
+  per particle since the stage start.
 - `final_velocities` (R, N, d) physical velocities at the end of the run (float32 or float64):
   read back by `SavedState(path)` as an initial state (absent when the run was interrupted).
 """
@@ -47,8 +49,9 @@ def save_run(path, *, programme, runner, records, calibration, result=None):
     for k, rec in enumerate(records):
         stages.append({"name": rec["name"], "T_s": rec["T_s"], "outputs": int(np.size(rec["t"]))})
         if np.size(rec["t"]):
-            for name in ("t", "T", "a2", "s"):
-                arrays[f"stage{k}_{name}"] = np.asarray(rec[name])
+            for name in ("t", "T", "a2", "a3", "s"):
+                if name in rec:  # a3: records of engines that measure it
+                    arrays[f"stage{k}_{name}"] = np.asarray(rec[name])
             desc[f"stage{k}_t"] = (
                 "per-realisation physical time from the stage start (R, K), grid in s"
                 if np.ndim(rec["t"]) == 2
@@ -56,6 +59,8 @@ def save_run(path, *, programme, runner, records, calibration, result=None):
             )
             desc[f"stage{k}_T"] = "per-realisation temperature (R, K)"
             desc[f"stage{k}_a2"] = "per-realisation a2 estimator (R, K)"
+            if "a3" in rec:
+                desc[f"stage{k}_a3"] = "per-realisation a3 estimator (R, K), <c^6>/<c^6>_M = 1 + 3 a2 - a3"
             desc[f"stage{k}_s"] = "collisions per particle since the stage start (R, K)"
     if not runner.interrupted:  # an interrupted run stopped between outputs: its particles are at no common time
         arrays["final_velocities"] = runner.velocities().astype(runner.np_dtype)
@@ -139,7 +144,7 @@ def _differs(h, ref):
 
 def load_runs_pooled(paths):
     """(headers, arrays, k): the final stage k's arrays of saved runs of one experiment, realisations
-    concatenated in the order given.
+    concatenated in the order given (`stage{k}_a3` only where every run holds it: older files lack it).
 
     The runs must differ only in seed, number of realisations and first realisation (blocks of one seed
     run on several hosts, `first_realisation`): equal `experiment_key` otherwise, the same output times,
@@ -156,13 +161,14 @@ def load_runs_pooled(paths):
         try:
             h = load_run(p, names=())["header"]
             k = _final_stage(h, p)
-            run = load_run(p, names=[f"stage{k}_{name}" for name in ("t", "T", "a2", "s")])
+            run = load_run(p, names=[f"stage{k}_{name}" for name in ("t", "T", "a2", "a3", "s")])
         except (OSError, ValueError, KeyError) as e:
             raise ValueError(f"cannot use saved run: {e}") from None
         headers.append(h)
         stages.append(k)
         for name in ("t", "T", "a2", "s"):
             arrays.setdefault(f"stage{k}_{name}", []).append(run[f"stage{k}_{name}"])
+        arrays.setdefault(f"stage{k}_a3", []).append(run.get(f"stage{k}_a3"))  # None: saved before a3
     if len(paths) > 1:
         for p, h in zip(paths, headers):
             if (h.get("result") or {}).get("reads_ensemble"):
@@ -198,8 +204,11 @@ def load_runs_pooled(paths):
         arrays[f"stage{k}_t"] = ts[0]
     else:
         arrays[f"stage{k}_t"] = np.concatenate(ts, axis=0)
-    for name in ("T", "a2", "s"):
-        arrays[f"stage{k}_{name}"] = np.concatenate(arrays[f"stage{k}_{name}"], axis=0)
+    if any(a is None for a in arrays[f"stage{k}_a3"]):  # a run saved before a3 was measured: pool without it
+        del arrays[f"stage{k}_a3"]
+    for name in ("T", "a2", "a3", "s"):
+        if f"stage{k}_{name}" in arrays:
+            arrays[f"stage{k}_{name}"] = np.concatenate(arrays[f"stage{k}_{name}"], axis=0)
     return headers, arrays, k
 
 

@@ -39,8 +39,8 @@ def steady(
     chunk=20000,
     kick_every=None,
 ) -> SteadyResult:
-    """Heated steady state: a2, a2_err, T, T_err with T in units of T_s of (1.11) (measured over `tau`
-    after `relax_tau` of relaxation, both in the rescaled time (1.18)); also the bias-corrected a2 and theory.
+    """Heated steady state: a2, a2_err, a3, a3_err, T, T_err with T in units of T_s of (1.11) (measured over `tau`
+    after `relax_tau` of relaxation, both in the rescaled time (1.18)); also the bias-corrected a2, a3 and theory.
     Returns a `SteadyResult`."""
     t0 = time.perf_counter()
     r = Runner(  # the engine's construction checks alpha, dim, N, R, dtype and scheme, once
@@ -63,17 +63,22 @@ def steady(
             raise ValueError(f"{name} must be > 0, got {x}")
     from .calibration import steady_series
 
-    T, a2, Ts_th, r = steady_series(r, tau=tau, relax_tau=relax_tau, dtau=dtau)
+    T, a2, Ts_th, r, a3 = steady_series(r, tau=tau, relax_tau=relax_tau, dtau=dtau, with_a3=True)
     Tm, Te = obs.mean_err(T.mean(axis=1))
     am, ae = obs.mean_err(a2.mean(axis=1))
+    a3m, a3e = obs.mean_err(a3.mean(axis=1))
+    a2c = float(obs.bias_corrected_a2(am, dim, particles))
     if r.interrupted:  # Ctrl-C during sampling: the outputs taken so far, flagged
         tau = T.shape[1] * dtau
     return SteadyResult(
         a2=float(am),
         a2_err=float(ae),
+        a3=float(a3m),
+        a3_err=float(a3e),
         T=float(Tm),
         T_err=float(Te),
-        a2_bias_corrected=float(obs.bias_corrected_a2(am, dim, particles)),
+        a2_bias_corrected=a2c,
+        a3_bias_corrected=float(obs.bias_corrected_a3(a3m, a2c, dim, particles)),
         a2_theory=float(theory.a2_steady(alpha, dim)),
         c=float(Tm * Ts_th),
         c_err=float(Te * Ts_th),
@@ -115,7 +120,8 @@ def cool(
     over `s_measure` more (default the same), measures:
     `cooling_rate` = -d ln T / ds (s = 2 x accepted collisions / N), by least squares of ln T_r on s_r per
     realisation, then averaged; `cooling_rate_collisions` = (1 - alpha^2) <(g.sigma)^2> / (4 d T) over the
-    accepted collisions (T the logarithmic mean over each output interval); `a2` and the first-Sonine
+    accepted collisions (T the logarithmic mean over each output interval); `a2`, `a3` (Eq. a3-def of
+    `observables`, time-averaged like a2) and the first-Sonine
     form (1 - alpha^2)/d (1 + 3 a2/16)/(1 - a2/16) with the bias-corrected a2. Returns a `CoolingResult`.
     """
     t0 = time.perf_counter()
@@ -144,7 +150,7 @@ def cool(
     n_meas = max(3, int(math.ceil(lam * s_measure / dlnT)))
     ks = np.arange(1, n_rel + n_meas + 1)
     times = (2 / z0) * (np.exp(ks * dlnT / 2) - 1)
-    Ts, a2s, ss, gs = [], [], [], []
+    Ts, a2s, a3s, ss, gs = [], [], [], [], []
     bar = progress_bar(r.progress, "free cooling", total=times.size, unit=" output")
     try:
         for t in times:
@@ -152,6 +158,7 @@ def cool(
             m = r.sync(t)
             Ts.append(m["T"])
             a2s.append(m["a2"])
+            a3s.append(m["a3"])
             ss.append(2.0 * m["n_acc"] / particles)
             gs.append(m["gs2"])
             if bar is not None:
@@ -167,6 +174,7 @@ def cool(
             bar.close()
     T = np.asarray(Ts).T[:, n_rel - 1 :]
     a2 = np.asarray(a2s).T[:, n_rel:]
+    a3 = np.asarray(a3s[: len(Ts)]).T[:, n_rel:]
     s = np.asarray(ss).T[:, n_rel - 1 :]
     gs2 = np.asarray(gs).T[:, n_rel:]
     lnT = np.log(T)
@@ -182,10 +190,13 @@ def cool(
     rc, rc_err = obs.mean_err(per_real)
     am, ae = obs.mean_err(a2.mean(axis=1))
     a2c = float(obs.bias_corrected_a2(am, dim, particles))
+    a3m, a3e = obs.mean_err(a3.mean(axis=1))
     rate_son = float(lam * (1 + 3 * a2c / 16) / (1 - a2c / 16))
     return CoolingResult(
         a2=float(am),
         a2_err=float(ae),
+        a3=float(a3m),
+        a3_err=float(a3e),
         cooling_rate=float(rate),
         cooling_rate_err=float(rate_err),
         cooling_rate_collisions=float(rc),
@@ -194,6 +205,7 @@ def cool(
         # the same with the finite-N factor: pairs about the centre of mass have <g^2> = 2 d T N/(N - 1)
         cooling_rate_sonine_finite_N=rate_son * particles / (particles - 1),
         a2_bias_corrected=a2c,
+        a3_bias_corrected=float(obs.bias_corrected_a3(a3m, a2c, dim, particles)),
         a2_hcs_theory=float(theory.a2_hcs(alpha, dim)),
         energy_balance=float(np.max(np.abs((T0 - T1) - (1 - alpha**2) / 4 * gs2 * 2 / (dim * particles)) / T0)),
         alpha=alpha,

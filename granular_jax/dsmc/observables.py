@@ -1,4 +1,4 @@
-"""Estimators on the ensemble: T, a2, beta - 1 and their errors across independent realisations.
+"""Estimators on the ensemble: T, a2, a3, beta - 1 and their errors across independent realisations.
 
 **The a2 estimator** (NOTES.md): per realisation r, with velocities taken about
 that realisation's centre of mass,
@@ -17,6 +17,31 @@ about b(a2_s)(A2 - 1)/a2_s relative: ~2% at N = 512, a2_s = 0.06, A2 = 2.3):
 Kovacs results report A2_ini from the bias-corrected a2(t_w) and a2_s and keep
 the raw ratio as meta `A2_ini_raw`.
 
+**The a3 estimator.** The third Sonine coefficient a3 is defined by the sixth moment, in the
+literature's convention (Santos & Montanero, Granular Matter 11, 157 (2009)), c = v/v0, v0^2 = 2T/m:
+
+    <c^6>/<c^6>_M = 1 + 3 a2 - a3,   <|v|^6>_M = d(d+2)(d+4) T^3 (m = 1),          (a3-def)
+
+so per realisation, with the same centred moments as a2,
+
+    a3_r = 1 + 3 a2_r - (d^2/((d+2)(d+4))) m6_r / m2_r^3,                          (a3-est)
+
+averaged over realisations (engine.py `_synchronise`; `sonine_coefficients` on velocities).
+Its bias, from the delta method for N independent velocities of one isotropic law with the
+centre of mass removed (derivation in docs/dsmc.md), is
+
+    E[a3_r] - a3 = (24 a2 - 6(d+6) a3 + 3(d+6) a4)/(d N) + O(1/N^2),               (a3-bias)
+
+(to first order in the a_k; `a3_bias`, `bias_corrected_a3`). For Gaussian velocities it is
+O(1/N^2), exactly E[a3_r] = -16/((n+2)(n+4)), n = d(N-1) (`a3_bias_gaussian`; the norm of
+the centred velocities is independent of their direction, so E[m6/m2^3] = E[m6]/E[m2^3]); the
+same holds in the elastic microcanonical state. The same delta method gives for a2
+-(2 + 3(d+4) a2 - 2(d+4) a3)/(d N): the measured DSMC bias above (-(2 + (d+12) a2)/(dN)) differs,
+because a DSMC state is not N independent velocities (the spread of T_r across realisations is
+not the independent one, NOTES.md): (a3-bias) is an estimate for DSMC states; measured there
+(a3 at N = 64 against 1024, docs/results.md) the shift is 77-88% of its prediction. Reported `a3`
+curves are the raw estimator; `steady`/`cool` also give `a3_bias_corrected`.
+
 T is (1/(dN)) sum_i |v_i - V|^2 per realisation; ensemble-mean T is the plain mean.
 Errors are standard errors across realisations (independent), by jackknife
 for nonlinear functions such as beta = sqrt(T_s / <T>).
@@ -26,7 +51,20 @@ from __future__ import annotations
 
 import numpy as np
 
-__all__ = ["a2_bias", "bias_corrected_a2", "mean_err", "beta_minus_1", "jackknife_beta", "speed_distribution"]
+__all__ = [
+    "a2_bias",
+    "bias_corrected_a2",
+    "a3_of_moments",
+    "sonine_coefficients",
+    "a3_bias",
+    "a3_bias_gaussian",
+    "a3_bias_iid",
+    "bias_corrected_a3",
+    "mean_err",
+    "beta_minus_1",
+    "jackknife_beta",
+    "speed_distribution",
+]
 
 
 def a2_bias(a2, dim, particles):
@@ -38,6 +76,64 @@ def bias_corrected_a2(a2, dim, particles):
     """a2 with the estimated bias removed (solving a2_raw = a2 + bias(a2) to first order)."""
     a2 = np.asarray(a2, float)
     return (a2 + 2 / (dim * particles)) / (1 - (dim + 12) / (dim * particles))
+
+
+def a3_of_moments(m2, m6, a2, dim):
+    """a3 from the centred moments m2 = <|v|^2>, m6 = <|v|^6> and a2, Eq. (a3-est)."""
+    d = dim
+    return 1 + 3 * np.asarray(a2) - (d * d / ((d + 2) * (d + 4))) * np.asarray(m6) / np.asarray(m2) ** 3
+
+
+def sonine_coefficients(v):
+    """Per-realisation (a2, a3) of velocities `v` (R, N, d) about each realisation's centre of mass, the
+    engine's estimators (a2 of NOTES.md, a3 of Eq. (a3-est)); (R,) each, in float64."""
+    v = np.asarray(v, float)
+    d = v.shape[-1]
+    u = v - v.mean(axis=1, keepdims=True)
+    c2 = np.sum(u * u, axis=-1)
+    m2 = c2.mean(axis=1)
+    a2 = (d / (d + 2)) * np.mean(c2 * c2, axis=1) / m2**2 - 1
+    return a2, a3_of_moments(m2, np.mean(c2**3, axis=1), a2, d)
+
+
+def a3_bias_gaussian(dim, particles):
+    """Exact bias of the per-realisation a3 for Gaussian velocities, centre of mass removed: -16/((n+2)(n+4)),
+    n = d(N - 1) (also the elastic microcanonical state)."""
+    n = dim * (np.asarray(particles, float) - 1)
+    return -16 / ((n + 2) * (n + 4))
+
+
+def a3_bias(a2, a3, dim, particles, a4=0.0):
+    """Estimated bias of the per-realisation a3, Eq. (a3-bias): (24 a2 - 6(d+6) a3 + 3(d+6) a4)/(d N), plus the
+    exact Gaussian O(1/N^2) term. `a2`, `a3`, `a4`: the state's (bias-free) coefficients; a4 unmeasured: 0."""
+    d, N = dim, particles
+    lin = (24 * np.asarray(a2) - 6 * (d + 6) * np.asarray(a3) + 3 * (d + 6) * np.asarray(a4)) / (d * N)
+    return lin + a3_bias_gaussian(d, N)
+
+
+def a3_bias_iid(mu, dim, particles):
+    """O(1/N) bias of the per-realisation a3 for N independent velocities of an isotropic law with
+    mu = (<|v|^2>, <|v|^4>, <|v|^6>, <|v|^8>), centre of mass removed (delta method, docs/dsmc.md); (a3-bias)
+    is its linearisation in the Sonine coefficients."""
+    m1, m2, m3, m4 = (float(x) for x in mu)
+    d = dim
+    num = (
+        (2 * d * d + 12 * d + 16) * m1**5
+        - (4 * d * d + 16 * d) * m1**3 * m2
+        + (3 * d * d + 12 * d) * m1 * m2**2
+        + d * d * m1 * m4
+        - 2 * d * d * m2 * m3
+        - 8 * d * m1**2 * m3
+    )
+    return 3 * num / (m1**5 * (d + 2) * (d + 4)) / particles
+
+
+def bias_corrected_a3(a3, a2, dim, particles):
+    """a3 with the estimated bias (a3-bias) removed, a4 taken as 0, solving a3_raw = a3 + bias(a2, a3) to first
+    order; `a2`: the bias-corrected a2 (`bias_corrected_a2`)."""
+    d, N = dim, particles
+    a3 = np.asarray(a3, float)
+    return (a3 - 24 * np.asarray(a2, float) / (d * N) - a3_bias_gaussian(d, N)) / (1 - 6 * (d + 6) / (d * N))
 
 
 def mean_err(x, axis=0):

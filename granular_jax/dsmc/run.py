@@ -35,8 +35,8 @@ def execute(programme: Programme, runner: Runner, c: float | None):
     """Run `programme` on `runner` (already constructed) through the one interpreter, with T_s = c xi^(4/3).
 
     Returns one record per stage run (the inserted relaxation of a `SteadyState` first):
-    {"name", "T_s", "t", "T" (R, K), "a2" (R, K), "s" (R, K), "gs2" (R, K), "t_end" (R,), "a2_start" (R,),
-    "inserted"} (outputs only; see `granular_jax.dsmc.backend` for the programme's semantics)."""
+    {"name", "T_s", "t", "T" (R, K), "a2" (R, K), "a3" (R, K), "s" (R, K), "gs2" (R, K), "t_end" (R,), "a2_start" (R,),
+    "a3_start" (R,), "inserted"} (outputs only; see `granular_jax.dsmc.backend` for the programme's semantics)."""
     return run_stages(programme, DSMCEngine(runner, c))
 
 
@@ -149,6 +149,7 @@ def run_programme(
             t=np.zeros(0),
             T=np.zeros((runner.R, 0)),
             a2=np.zeros((runner.R, 0)),
+            a3=np.zeros((runner.R, 0)),
             s=np.zeros((runner.R, 0)),
             T_s=_final_T_s(programme, final),
             a2_start=None,
@@ -190,7 +191,7 @@ def kovacs_result(final, programme, runner, cal, *, n_boot=100, wall=None, compl
     K = tau.size
     # a2 at t_w: the per-realisation a2 measured at the final stage's start (the state at t_w)
     a2_w = final.get("a2_start") if "a2_start" in final else None
-    st = kovacs_statistics(tau, T, a2, T_s, cal, dim=d, particles=N, a2_w=a2_w, n_boot=n_boot)
+    st = kovacs_statistics(tau, T, a2, T_s, cal, dim=d, particles=N, a2_w=a2_w, n_boot=n_boot, a3=final.get("a3"))
     b, b_err, a2m, a2e, Te = st["beta_minus_1"], st["beta_minus_1_err"], st["a2"], st["a2_err"], st["T_err"]
     Tm, a2_ini, a2_ini_e, extremum = st["T"], st["a2_ini"], st["a2_ini_err"], st["extremum"]
     A2_ini, A2_ini_err, A2_ini_raw = st["A2_ini"], st["A2_ini_err"], st["A2_ini_raw"]
@@ -220,6 +221,13 @@ def kovacs_result(final, programme, runner, cal, *, n_boot=100, wall=None, compl
         "a2_estimator": "per-realisation (d/(d+2)) m4/m2^2 - 1 about the centre of mass, averaged; "
         "bias about -(2 + (d+12) a2)/(d N)",
         "a2_bias_estimate": float(obs.a2_bias(a2m[-1], d, N)) if K else None,
+        "a3_estimator": "per-realisation 1 + 3 a2 - d^2/((d+2)(d+4)) m6/m2^3 about the centre of mass, averaged "
+        "(<c^6>/<c^6>_M = 1 + 3 a2 - a3); bias about (24 a2 - 6(d+6) a3)/(d N)",
+        "a3_bias_estimate": (
+            float(obs.a3_bias(obs.bias_corrected_a2(a2m[-1], d, N), st["a3"][-1], d, N))
+            if K and st["a3"] is not None
+            else None
+        ),
         "collisions_per_particle": (np.mean(final["s"], axis=0) if K else np.zeros(0)),
         # "tau" (the grid is tau or t) or "s": then `tau` is each output's mean over realisations of the
         # tau at which the realisation reached s_k, and `tau_spread` its standard deviation
@@ -256,4 +264,6 @@ def kovacs_result(final, programme, runner, cal, *, n_boot=100, wall=None, compl
         A2_ini_err=A2_ini_err,
         T=Tm,
         meta=meta,
+        a3=st["a3"],
+        a3_err=st["a3_err"],
     )

@@ -22,6 +22,7 @@ from ..precision import float64
 from . import engine, rng
 from .collisions import beta1
 from .initial import generator, maxwellian, sonine_or_gamma
+from .observables import a3_of_moments
 from .state import Config, new_ensemble
 from .thermostat import kick_every as paper_kick_every
 from .validate import check_settings
@@ -105,6 +106,7 @@ class Runner:
         self.xi2 = 0.0  # physical drive xi^2
         self.T = None  # last measured physical T per realisation
         self.a2 = None
+        self.a3 = None
         self.candidates = 0
         self.interrupted = False
 
@@ -180,6 +182,7 @@ class Runner:
         c2 = np.sum(v * v, axis=-1)
         self.T = Tr
         self.a2 = (d / (d + 2)) * np.mean(c2 * c2, axis=1) / np.mean(c2, axis=1) ** 2 - 1
+        self.a3 = a3_of_moments(np.mean(c2, axis=1), np.mean(c2**3, axis=1), self.a2, d)
         self.t0 = np.zeros(self.R)
 
     # --- drive and clocks ------------------------------------------------------------
@@ -241,7 +244,7 @@ class Runner:
     def sync(self, t_sync=None, extra_var=None, crossing=0):
         """Synchronise at stage-relative physical `t_sync` (None: at each realisation's crossing).
 
-        Returns per-realisation dict of physical T, a2, accepted collisions, sum (g.sigma)^2 (physical).
+        Returns per-realisation dict of physical T, a2, a3, accepted collisions, sum (g.sigma)^2 (physical).
         """
         cfg = self._cfg(0)  # the synchronisation does not depend on the crossing flag
         s = self.state
@@ -253,7 +256,7 @@ class Runner:
         gs2 = np.asarray(s.gs2, float)[:R] * self.scale**2
         n_acc = np.asarray(s.n_acc)[:R]
         ev = np.zeros(self.R) if extra_var is None else np.asarray(extra_var, float) / self.scale**2
-        self.state, lam, T_int, a2 = self._synchronise(
+        self.state, lam, T_int, a2, a3 = self._synchronise(
             s,
             self._xi2_int(),
             jnp.asarray(self._pad(t_int), self.np_dtype),
@@ -266,7 +269,8 @@ class Runner:
         self.scale = self.scale * np.sqrt(T_int)
         self.T = T
         self.a2 = np.asarray(a2, float)[:R]
-        return {"T": T, "a2": self.a2, "n_acc": n_acc, "gs2": gs2, "t": self.t0.copy()}
+        self.a3 = np.asarray(a3, float)[:R]
+        return {"T": T, "a2": self.a2, "a3": self.a3, "n_acc": n_acc, "gs2": gs2, "t": self.t0.copy()}
 
     @float64
     def accepted(self):
