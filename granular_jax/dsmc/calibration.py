@@ -90,9 +90,10 @@ def time_unit(T_s, alpha, dim, thermostat):
     return 1.0 / thermostat.drag
 
 
-def steady_series(r: Runner, *, tau, relax_tau, dtau, T_s=None):
+def steady_series(r: Runner, *, tau, relax_tau, dtau, T_s=None, with_a3=False):
     """Per-realisation time series of T (in units of the first-Sonine T_s of the drive, `steady_drive`) and
-    a2 in the steady state, sampled on the runner `r` (fresh: its construction checked the settings)."""
+    a2 in the steady state, sampled on the runner `r` (fresh: its construction checked the settings). Returns
+    (T, a2, Ts_th, r), or (T, a2, Ts_th, r, a3) `with_a3`."""
     drive, Ts_th = steady_drive(r.alpha, r.dim, r.thermostat, T_s)
     t_of_tau = time_unit(Ts_th, r.alpha, r.dim, r.thermostat)
     r.init_velocities("maxwellian", T=Ts_th)
@@ -102,7 +103,7 @@ def steady_series(r: Runner, *, tau, relax_tau, dtau, T_s=None):
     r.sync(relax_tau * t_of_tau)
     r.start_stage()
     n = max(1, int(round(tau / dtau)))
-    Ts, a2s = [], []
+    Ts, a2s, a3s = [], [], []
     bar = progress_bar(r.progress, "steady state", total=n, unit=" output")
     try:
         for k in range(1, n + 1):
@@ -111,6 +112,7 @@ def steady_series(r: Runner, *, tau, relax_tau, dtau, T_s=None):
             m = r.sync(t)
             Ts.append(m["T"] / Ts_th)
             a2s.append(m["a2"])
+            a3s.append(m["a3"])
             if bar is not None:
                 bar.update(1)
     except KeyboardInterrupt:
@@ -121,6 +123,9 @@ def steady_series(r: Runner, *, tau, relax_tau, dtau, T_s=None):
     finally:
         if bar is not None:
             bar.close()
+    if with_a3:
+        k = min(len(Ts), len(a2s), len(a3s))  # an interrupt between the appends leaves one output short
+        return np.asarray(Ts[:k]).T, np.asarray(a2s[:k]).T, Ts_th, r, np.asarray(a3s[:k]).T
     return np.asarray(Ts).T, np.asarray(a2s).T, Ts_th, r
 
 
