@@ -25,12 +25,13 @@ import json
 import math
 import os
 import platform
-import tempfile
 import traceback
 from dataclasses import dataclass
 
 import numpy as np
 
+from .cluster import atomic_write as _atomic_write
+from .cluster import dask_client
 from .precision import float64
 from .programme import default_temperature_change, default_temperature_ratio
 from .result import to_json_value
@@ -194,21 +195,6 @@ def evaluate_point(point: dict) -> dict:
     return out
 
 
-def _atomic_write(path, data: bytes):
-    d = os.path.dirname(os.path.abspath(path))
-    fd, tmp = tempfile.mkstemp(dir=d, prefix=".tmp-", suffix=os.path.basename(path))
-    try:
-        with os.fdopen(fd, "wb") as f:
-            f.write(data)
-            f.flush()
-            os.fsync(f.fileno())
-        os.replace(tmp, path)
-    except BaseException:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
-        raise
-
-
 def _versions():
     import jax
 
@@ -296,17 +282,9 @@ def run_sweep(
                 store(run_one(p))
                 bar.update()
         elif scheduler == "dask":
-            from distributed import Client, LocalCluster, as_completed
+            with dask_client(dask_address, n_workers) as client:  # (a one-line error without Dask)
+                from distributed import as_completed
 
-            cluster = None
-            if dask_address is None:
-                # each worker is one single-threaded process: the workers fill the cores, no hint to give
-                os.environ.setdefault("GRANULAR_JAX_CORES_HINT", "0")
-                cluster = LocalCluster(
-                    n_workers=n_workers, threads_per_worker=1, processes=True, dashboard_address=None
-                )
-            client = Client(dask_address or cluster)
-            try:
                 futures = client.map(evaluate_point, todo, pure=False)
                 for fut, p in zip(futures, todo):
                     fut.point = p
@@ -315,10 +293,6 @@ def run_sweep(
                     rec["point_raw"] = fut.point
                     store(rec)
                     bar.update()
-            finally:
-                client.close()
-                if cluster is not None:
-                    cluster.close()
         else:
             raise SweepError(f"scheduler must be serial or dask, got {scheduler!r}")
         bar.close()

@@ -39,13 +39,17 @@ def main():
     ap.add_argument("--drag", type=float, default=0.5)
     ap.add_argument("--seed", type=int, default=1)
     ap.add_argument("--out", default="docs/results/thermostats")
+    ap.add_argument("--baths", nargs="+", default=["white", "drag", "gaussian"], choices=["white", "drag", "gaussian"])
     a = ap.parse_args()
     out = Path(a.out)
     out.mkdir(parents=True, exist_ok=True)
     prog = kovacs_programme("cooling", 0.0, temperature_change=0.01, tau_max=1.0, n_outputs=41)
-    baths = {"white": Thermostat(), "drag": Thermostat("drag", a.drag), "gaussian": Thermostat("gaussian")}
+    every = {"white": Thermostat(), "drag": Thermostat("drag", a.drag), "gaussian": Thermostat("gaussian")}
+    baths = {k: v for k, v in every.items() if k in a.baths}
     rows, fig, ax = {}, *plt.subplots(figsize=(6.4, 4.2))
-    for (name, th), colour in zip(baths.items(), ("C0", "C1", "C2")):
+    colours = {"white": "C0", "drag": "C1", "gaussian": "C2"}
+    for name, th in baths.items():
+        colour = colours[name]
         t0 = time.perf_counter()
         res = dsmc_run(prog, alpha=a.alpha, dim=2, particles=a.particles, realisations=a.realisations,
                        key_seed=a.seed, thermostat=th, progress=False)  # fmt: skip

@@ -81,6 +81,7 @@ def test_text_output_names_the_bath(capsys):
             "--temperature is the drag thermostat's",
         ),  # fmt: skip
         (["sweep", "--alpha", "0.3", "--out", "unused", "--drag", "0.5"], "--drag needs --thermostat drag"),
+        (["cool", "--alpha", "0.3", "--thermostat", "gaussian"], "unrecognized arguments"),  # free cooling: no bath
     ],
 )
 def test_bad_bath_refused_in_one_line_with_exit_2(capsys, argv, message):

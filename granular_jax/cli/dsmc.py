@@ -11,6 +11,7 @@ from .options import (
     add_alpha_dim,
     add_dsmc_options,
     add_thermostat_options,
+    dask_from_args,
     parse_int,
     signature_defaults,
     thermostat_from_args,
@@ -27,12 +28,12 @@ def _check_chunk(args):
 
 
 def kovacs_from_args(programme, args):
-    """Run `programme` with DSMC and the options in `args` (add_alpha_dim, add_dsmc_options); honours --out."""
+    """Run `programme` with DSMC and the options in `args` (add_alpha_dim, add_dsmc_options); honours --out,
+    and with add_split_options --splits (parts, one after another or on a Dask cluster with --dask)."""
     from ..dsmc.run import run_programme
 
     _check_chunk(args)
-    return run_programme(
-        programme,
+    kw = dict(
         alpha=args.alpha,
         dim=args.dim,
         particles=args.particles,
@@ -49,6 +50,18 @@ def kovacs_from_args(programme, args):
         candidates_per_step=args.candidates_per_step,
         thermostat=thermostat_from_args(args),
     )
+    # --splits / --dask (add_split_options; commands without them run in one process)
+    splits, dask = getattr(args, "splits", None), getattr(args, "dask", None)
+    if splits is None and dask is None:
+        return run_programme(programme, **kw)
+    from ..dsmc.split import run_split
+
+    if splits is None:
+        raise CLIError("--dask needs --splits S (the number of parts to split the realisations into)")
+    if args.out is None:
+        raise CLIError("--splits needs --out FILE (the parts are saved beside it, in FILE.parts, for a rerun)")
+    scheduler, address, workers = dask_from_args(args)
+    return run_split(programme, splits=splits, scheduler=scheduler, dask_address=address, n_workers=workers, **kw)
 
 
 def _run_options(args):

@@ -8,6 +8,7 @@ from .options import (
     add_alpha_dim,
     add_dsmc_options,
     add_programme_options,
+    add_split_options,
     add_thermostat_options,
     apply_window_defaults,
     programme_from_args,
@@ -23,6 +24,10 @@ def _kovacs(args):
         raise CLIError(f"outputs must be >= 2, got {args.outputs}")
     prog = programme_from_args(args)
     thermostat_from_args(args)  # a bad bath is refused before any work
+    if args.engine != "dsmc" and (args.splits is not None or args.dask is not None):
+        raise CLIError(
+            f"--splits and --dask split a DSMC run's realisations: they need --engine dsmc (not {args.engine})"
+        )
     engine = ENGINES[args.engine]
     res = engine.run(prog, args)  # alpha and dim are checked by the engine's function, not here
     if args.plot:
@@ -73,5 +78,6 @@ def register(sub):
     k.add_argument("--json", action="store_true", help="print standard JSON")
     k.add_argument("--plot", metavar="FILE", default=None, help="write a plot of beta - 1 to FILE (png, pdf, svg)")
     add_dsmc_options(k)
+    add_split_options(k)
     add_thermostat_options(k)
     k.set_defaults(func=_kovacs, text=_kovacs_text)

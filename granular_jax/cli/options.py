@@ -22,6 +22,9 @@ __all__ = [
     "programme_from_args",
     "add_thermostat_options",
     "thermostat_from_args",
+    "add_dask_options",
+    "dask_from_args",
+    "add_split_options",
 ]
 
 
@@ -231,3 +234,40 @@ def thermostat_from_args(args):
     if getattr(args, "temperature", None) is not None and kind != "drag":
         raise CLIError("--temperature is the drag thermostat's (white and gaussian run at xi = 1, gamma_G = 1)")
     return check_thermostat(kind, drag)
+
+
+def add_dask_options(parser, *, what):
+    """--dask [ADDRESS] and --workers W (sweep, kovacs --splits): `what` runs on a Dask cluster, at a scheduler's
+    address, or on a local cluster of W single-threaded processes when the address is omitted."""
+    parser.add_argument(
+        "--dask",
+        nargs="?",
+        const="local",
+        default=None,
+        metavar="ADDRESS",
+        help=f"run {what} on a Dask cluster: a scheduler address, or a local cluster if omitted",
+    )
+    parser.add_argument("--workers", type=int, default=2, help="local Dask cluster size (default 2)")
+
+
+def dask_from_args(args):
+    """run_sweep's and run_split's (scheduler, dask_address, n_workers) of --dask and --workers."""
+    if args.dask is not None and args.workers < 1:
+        raise CLIError(f"--workers must be >= 1, got {args.workers}")
+    address = None if args.dask in (None, "local") else args.dask
+    return ("dask" if args.dask else "serial"), address, args.workers
+
+
+def add_split_options(parser):
+    """--splits S with --dask [ADDRESS] and --workers W: one DSMC run as parts of disjoint realisations
+    (granular_jax.dsmc.split, docs/dsmc.md)."""
+    g = parser.add_argument_group("split (dsmc; docs/dsmc.md)")
+    g.add_argument(
+        "--splits",
+        type=parse_int("--splits"),
+        default=None,
+        metavar="S",
+        help="run the realisations as S parts of disjoint realisations, each saved in FILE.parts beside --out "
+        "FILE and pooled into FILE (a rerun computes only the missing parts); one after another, or with --dask",
+    )
+    add_dask_options(g, what="the parts")

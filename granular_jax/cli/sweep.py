@@ -3,7 +3,14 @@
 from __future__ import annotations
 
 from .engines import ENGINES
-from .options import add_thermostat_options, parse_dim, parse_float, thermostat_from_args
+from .options import (
+    add_dask_options,
+    add_thermostat_options,
+    dask_from_args,
+    parse_dim,
+    parse_float,
+    thermostat_from_args,
+)
 
 __all__ = ["register"]
 
@@ -38,13 +45,8 @@ def _sweep(args):
         thermostat=th.kind,
         drag=th.drag,
     )
-    ds = run_sweep(
-        spec,
-        args.out,
-        scheduler="dask" if args.dask else "serial",
-        dask_address=None if args.dask in (None, "local") else args.dask,
-        n_workers=args.workers,
-    )
+    scheduler, address, workers = dask_from_args(args)
+    ds = run_sweep(spec, args.out, scheduler=scheduler, dask_address=address, n_workers=workers)
     ok = int((ds["status"] == "ok").sum())
     return {
         "out": args.out,
@@ -85,15 +87,7 @@ def register(sub):
     sw.add_argument("--tau-max", type=parse_float("tau-max"), default=3.0)
     sw.add_argument("--outputs", type=int, default=61)
     sw.add_argument("--out", required=True, metavar="DIR", help="sweep folder (rerun the same command to resume)")
-    sw.add_argument(
-        "--dask",
-        nargs="?",
-        const="local",
-        default=None,
-        metavar="ADDRESS",
-        help="run points on a Dask cluster: a scheduler address, or a local cluster if omitted",
-    )
-    sw.add_argument("--workers", type=int, default=2, help="local Dask cluster size (default 2)")
+    add_dask_options(sw, what="points")
     sw.add_argument("--json", action="store_true")
     add_thermostat_options(sw)
     sw.set_defaults(func=_sweep, text=_sweep_text)

@@ -19,5 +19,6 @@ from .observables import speed_distribution as speed_distribution
 from .run import execute as execute
 from .run import run_programme as run_programme
 from .runner import Runner as Runner
+from .split import run_split as run_split
 from .state import Config as Config
 from .state import Ensemble as Ensemble

@@ -313,12 +313,23 @@ _LAG_MESSAGE = (
 )
 
 
+_GROW_LIMIT = 5e11  # gamma_G s below this: the co-moving velocities (factor 1/(1 + gamma_G s)) stay normal
+_GROW_MESSAGE = (
+    "a stage under the Gaussian thermostat ran past gamma_G t = 27 without a synchronisation (its co-moving "
+    "velocities would underflow): a crossing or collision count that is not reached; check the target"
+)
+
+
 def _check_lag(state, rate, cfg):
-    """Drag crossing stages track e^{2 gamma t_i} (engine._step): raise before it overflows."""
-    if not (cfg.thermostat == "drag" and cfg.crossing):
-        return state
-    t = eqx.error_if(state.t, jnp.any((~state.done) & (2 * rate * state.t > _LAG_LIMIT)), _LAG_MESSAGE)
-    return eqx_replace(state, t=t)
+    """Drag crossing stages track e^{2 gamma t_i} (engine._step), the Gaussian thermostat's co-moving
+    velocities fall as 1/(1 + gamma_G s): raise before either leaves float32's range."""
+    if cfg.thermostat == "drag" and cfg.crossing:
+        t = eqx.error_if(state.t, jnp.any((~state.done) & (2 * rate * state.t > _LAG_LIMIT)), _LAG_MESSAGE)
+        return eqx_replace(state, t=t)
+    if cfg.thermostat == "gaussian":
+        t = eqx.error_if(state.t, jnp.any((~state.done) & (rate * state.t > _GROW_LIMIT)), _GROW_MESSAGE)
+        return eqx_replace(state, t=t)
+    return state
 
 
 def _check_counter(state, before):

@@ -28,6 +28,7 @@ from ..result import to_json_value
 
 __all__ = [
     "save_run",
+    "run_settings",
     "load_run",
     "load_runs_pooled",
     "experiment_key",
@@ -69,21 +70,7 @@ def save_run(path, *, programme, runner, records, calibration, result=None):
         "format": FORMAT,
         "version": 1,
         "programme": programme.to_dict(),
-        "settings": {
-            "alpha": runner.alpha,
-            "dim": runner.dim,
-            "particles": runner.N,
-            "realisations": runner.R,
-            "seed": runner.seed,
-            "dtype": runner.dtype,
-            "scheme": runner.scheme,
-            "first_realisation": runner.first,
-            "candidates_per_step": runner.block,
-            # the majorant rule changes a crossing window at O(p/N): runs of two rules are not pooled
-            "majorant": "follows T in crossing stages" if runner.base_cfg.adapt_majorant else "fixed",
-            # the bath (issue 14) where it is not white: white runs keep the experiment key of older files
-            **({} if runner.thermostat.kind == "white" else runner.thermostat.settings()),
-        },
+        "settings": run_settings(runner),
         "calibration": None
         if calibration is None
         else {k: calibration[k] for k in ("c", "c_err", "a2_steady", "a2_steady_err")},
@@ -93,6 +80,25 @@ def save_run(path, *, programme, runner, records, calibration, result=None):
     }
     with open(path, "wb") as f:
         np.savez_compressed(f, header=np.array(json.dumps(to_json_value(header))), **arrays)
+
+
+def run_settings(runner) -> dict:
+    """The header's "settings" of a run on `runner` (`save_run`; `granular_jax.dsmc.split` keys its parts by it)."""
+    return {
+        "alpha": runner.alpha,
+        "dim": runner.dim,
+        "particles": runner.N,
+        "realisations": runner.R,
+        "seed": runner.seed,
+        "dtype": runner.dtype,
+        "scheme": runner.scheme,
+        "first_realisation": runner.first,
+        "candidates_per_step": runner.block,
+        # the majorant rule changes a crossing window at O(p/N): runs of two rules are not pooled
+        "majorant": "follows T in crossing stages" if runner.base_cfg.adapt_majorant else "fixed",
+        # the bath (issue 14) where it is not white: white runs keep the experiment key of older files
+        **({} if runner.thermostat.kind == "white" else runner.thermostat.settings()),
+    }
 
 
 def load_run(path, names=None) -> dict:

@@ -27,7 +27,7 @@ from .calibration import calibrate
 from .ensemble import kovacs_statistics
 from .runner import Runner
 
-__all__ = ["run_programme", "execute", "kovacs_result"]
+__all__ = ["run_programme", "execute", "kovacs_result", "calibration_of", "finish"]
 
 
 @float64
@@ -130,34 +130,58 @@ def run_programme(
         candidates_per_step=candidates_per_step,
         thermostat=thermostat,
     )
-    th = runner.thermostat
+    cal, c, calibration_at = calibration_of(runner, calibration, calibration_realisations, calibration_tau)
+    t_start = time.perf_counter()
+    records = execute(programme, runner, c, calibration_at)
+    wall = time.perf_counter() - t_start
+    result, cal = finish(programme, runner, records, cal, calibration_at, n_boot=n_boot, wall=wall)
+    if out is not None:
+        from .io import save_run
+
+        save_run(out, programme=programme, runner=runner, records=records, calibration=cal, result=result)
+    return result
+
+
+def calibration_of(runner, calibration=None, calibration_realisations=None, calibration_tau=None):
+    """(cal, c, calibration_at) of a run on `runner`: the calibration record (None at alpha = 1 or with drag),
+    c of T_s = c xi^(4/3), and with drag the function calibrating each drive's T_s (cached)."""
     from .calibration import realisations_for_run
 
+    th = runner.thermostat
+    if th.kind == "drag" and runner.alpha == 1:
+        raise ProgrammeError(
+            "alpha = 1 with drag: zeta0 = 0, so the Kovacs result's tau (1.18) is undefined; "
+            "use steady for the elastic steady state"
+        )
     # sized from this run by default, so the calibration's error stays under ~0.4 of the run's own
     cal_kw = (
-        {"realisations": realisations_for_run(realisations, calibration_tau), "at_least": True}
+        {"realisations": realisations_for_run(runner.R, calibration_tau), "at_least": True}
         if calibration_realisations is None
         else {"realisations": calibration_realisations}
     )
     if calibration_tau is not None:
         cal_kw["tau"] = calibration_tau
-    common = dict(dim=runner.dim, particles=runner.N, scheme=scheme, dtype=dtype, progress=runner.progress)
+    r = runner
+    common = dict(dim=r.dim, particles=r.N, scheme=r.scheme, dtype=r.dtype, progress=r.progress)
     if th.kind == "drag":  # no power law T_s(xi): a calibration per drive (T_s), made when the drive is set
         if calibration is not None:
             raise ProgrammeError("calibration cannot be given with drag (the engine calibrates each drive's T_s)")
-        cal, c = None, None
 
         def calibration_at(T_s):
             return dict(calibrate(alpha=runner.alpha, thermostat=th, T_s=T_s, **common, **cal_kw))
-    else:
-        cal = _get_calibration(calibration, alpha=runner.alpha, thermostat=th, **common, **cal_kw)
-        c, calibration_at = (None if cal is None else cal["c"]), None
-    t_start = time.perf_counter()
-    records = execute(programme, runner, c, calibration_at)
-    wall = time.perf_counter() - t_start
+
+        return None, None, calibration_at
+    cal = _get_calibration(calibration, alpha=runner.alpha, thermostat=th, **common, **cal_kw)
+    return cal, (None if cal is None else cal["c"]), None
+
+
+def finish(programme, runner, records, cal, calibration_at=None, *, n_boot=100, wall=None):
+    """(KovacsResult, calibration) of the records of a run on `runner` (or on a runner-like pool of parts,
+    `granular_jax.dsmc.split`): the final stage's statistics, or an empty curve if it was interrupted."""
     final = records[-1]
-    if calibration_at is not None and _final_T_s(programme, final) > 0:
-        cal = calibration_at(_final_T_s(programme, final))  # cached: the final drive's
+    reached = len(records) >= len(programme.stages) + isinstance(programme.initial, SteadyState)
+    if calibration_at is not None and reached and final["T_s"] > 0:
+        cal = calibration_at(final["T_s"])  # the final drive's (cached: made when the drive was set)
     if len(records) < len(programme.stages) + (isinstance(programme.initial, SteadyState)):
         # interrupted before the final stage: no curve (a window's records are not the final stage's)
         final = dict(
@@ -180,11 +204,7 @@ def run_programme(
         complete=(len(records) >= len(programme.stages) and not runner.interrupted),
         records=records,
     )
-    if out is not None:
-        from .io import save_run
-
-        save_run(out, programme=programme, runner=runner, records=records, calibration=cal, result=result)
-    return result
+    return result, cal
 
 
 def _final_T_s(programme, rec):

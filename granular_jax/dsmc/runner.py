@@ -30,6 +30,7 @@ from .validate import check_settings
 
 __all__ = ["Runner"]
 
+_GAUSSIAN_PIECE = 5.0  # gamma_G t per piece of a long interval under the Gaussian thermostat (run_until)
 _G_MAX0 = 7.0  # initial majorant in units of sqrt(T): violations are then rare (they are corrected, but each
 # corrected candidate is tested against a majorant chosen after seeing it, a small bias when frequent)
 
@@ -246,6 +247,23 @@ class Runner:
         or, with crossing = -1/+1, until its T falls below / rises above `T_cross`, or, with `n_stop`
         (int), until its count of accepted collisions since the stage start reaches `n_stop`
         (each realisation then stops right after that collision: `sync(None)` synchronises there)."""
+        g = self.gamma_G if self.thermostat.kind == "gaussian" else 0.0
+        if g > 0 and not crossing and n_stop is None:
+            # Gaussian thermostat: the co-moving velocities shrink as e^{-gamma_G t} between synchronisations
+            # (float32 underflows near gamma_G t = 40), so a long interval is run in pieces of gamma_G t <= 5
+            # with a synchronisation between them, at times fixed by the stage (never by the chunking)
+            tt = np.broadcast_to(np.asarray(t_target, float), (self.R,))
+            while np.any(tt > self.t0 + _GAUSSIAN_PIECE / g):
+                piece = np.minimum(tt, self.t0 + _GAUSSIAN_PIECE / g)
+                self._run_until(piece, crossing=0, T_cross=None, n_stop=None, bar=bar)
+                self.sync(piece)
+        elif g > 0:
+            # crossing and count stops end at a realisation's own event: no piece boundary to place, so the
+            # engine's guard (engine._check_lag) stops a stage that runs past gamma_G t = 27 instead
+            pass
+        self._run_until(t_target, crossing=crossing, T_cross=T_cross, n_stop=n_stop, bar=bar)
+
+    def _run_until(self, t_target, *, crossing, T_cross, n_stop, bar):
         cfg = self._cfg(crossing, count_stop=n_stop is not None)
         tt = np.broadcast_to(np.asarray(t_target, float), (self.R,))
         target = np.where(np.isinf(tt), np.inf, self._clock(tt - self.t0))
@@ -259,8 +277,8 @@ class Runner:
         c0 = self.counts()[0]
         try:
             while True:
-                self.state, it, more = self._advance(
-                    self.state, alpha, xi2, rate, target, Tc, ns, max_iter, cfg=cfg, groups=self.groups
+                self.state, it, more = _guarded(
+                    self._advance, self.state, alpha, xi2, rate, target, Tc, ns, max_iter, cfg=cfg, groups=self.groups
                 )
                 it = np.asarray(it).reshape(-1)  # loop iterations of each group (devices x groups)
                 if bar is not None:
@@ -293,7 +311,8 @@ class Runner:
         grow = 1 + g * s_phys
         dt_phys = s_phys if g == 0 else np.log1p(g * s_phys) / g
         gs2 = gs2 * grow**2  # (approximate under "gaussian": every collision counted at the sync's factor)
-        self.state, lam, T_int, a2, a3 = self._synchronise(
+        self.state, lam, T_int, a2, a3 = _guarded(
+            self._synchronise,
             s,
             self._xi2_int(),
             self._rate_int(),
@@ -347,6 +366,22 @@ class Runner:
     @float64
     def velocities(self):
         return np.asarray(self.state.v, float)[: self.R] * self.scale[:, None, None]
+
+
+class EngineGuardError(ValueError):
+    """A guard inside the jitted loop fired (counter wrap, drag or Gaussian-thermostat range): one line."""
+
+
+def _guarded(fn, *args, **kwargs):
+    """Call a jitted engine function; a guard's `eqx.error_if` reaches the host as a JaxRuntimeError whose
+    text buries the message in a traceback: re-raise it as one line (the CLI prints it, exit 2)."""
+    try:
+        return fn(*args, **kwargs)
+    except jax.errors.JaxRuntimeError as e:
+        for message in (engine._WRAP_MESSAGE, engine._LAG_MESSAGE, engine._GROW_MESSAGE):
+            if message in str(e):
+                raise EngineGuardError(message) from None
+        raise
 
 
 def _kick_every(value, N):
