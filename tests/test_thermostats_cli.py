@@ -81,7 +81,6 @@ def test_text_output_names_the_bath(capsys):
             "--temperature is the drag thermostat's",
         ),  # fmt: skip
         (["sweep", "--alpha", "0.3", "--out", "unused", "--drag", "0.5"], "--drag needs --thermostat drag"),
-        (["cool", "--alpha", "0.3", "--thermostat", "gaussian"], "unrecognized arguments"),  # free cooling: no bath
     ],
 )
 def test_bad_bath_refused_in_one_line_with_exit_2(capsys, argv, message):
@@ -120,3 +119,10 @@ def test_sweep_under_a_bath_runs_and_records_it(capsys, tmp_path):
     assert ds.attrs["thermostat"] == "drag" and ds.attrs["drag"] == 0.5
     # the paper's sign pattern survives the friction: a maximum at alpha = 0.3, a minimum at 0.8
     assert ds["extremum_beta_minus_1"].values[0] > 0 > ds["extremum_beta_minus_1"].values[1]
+
+
+def test_cool_takes_no_bath(capsys):
+    # free cooling has no thermostat: argparse refuses the option (exit 2, its usage line and the error)
+    with pytest.raises(SystemExit) as e:
+        main(["cool", "--alpha", "0.3", "--thermostat", "gaussian"])
+    assert e.value.code == 2 and "unrecognized arguments: --thermostat" in capsys.readouterr().err

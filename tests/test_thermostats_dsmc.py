@@ -156,7 +156,7 @@ def test_gaussian_thermostat_over_a_long_interval_without_outputs():
     m = r.sync(45.0)
     T_th = thermostat_theory.steady_temperature(1.0, 0.3, 2, GAUSS)
     assert np.all(np.isfinite(m["a2"])) and abs(np.mean(m["T"]) / T_th - 1) < 0.15, np.mean(m["T"])
-    assert r.majorant_violations() < 16
+    assert r.majorant_violations() < 1e-4 * r.candidates  # (measured 3.8e-5; in one piece 215 and T off by 1e8)
 
 
 def test_guard_of_an_unreachable_drag_crossing_is_one_line():

@@ -142,6 +142,7 @@ def run_programme(
     return result
 
 
+@float64
 def calibration_of(runner, calibration=None, calibration_realisations=None, calibration_tau=None):
     """(cal, c, calibration_at) of a run on `runner`: the calibration record (None at alpha = 1 or with drag),
     c of T_s = c xi^(4/3), and with drag the function calibrating each drive's T_s (cached)."""
@@ -175,6 +176,7 @@ def calibration_of(runner, calibration=None, calibration_realisations=None, cali
     return cal, (None if cal is None else cal["c"]), None
 
 
+@float64
 def finish(programme, runner, records, cal, calibration_at=None, *, n_boot=100, wall=None):
     """(KovacsResult, calibration) of the records of a run on `runner` (or on a runner-like pool of parts,
     `granular_jax.dsmc.split`): the final stage's statistics, or an empty curve if it was interrupted."""

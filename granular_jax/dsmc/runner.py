@@ -375,8 +375,8 @@ class EngineGuardError(ValueError):
 def _guarded(fn, *args, **kwargs):
     """Call a jitted engine function; a guard's `eqx.error_if` reaches the host as a JaxRuntimeError whose
     text buries the message in a traceback: re-raise it as one line (the CLI prints it, exit 2)."""
-    try:
-        return fn(*args, **kwargs)
+    try:  # (dispatch is asynchronous: the guard fires when the result is ready, so wait for it here)
+        return jax.block_until_ready(fn(*args, **kwargs))
     except jax.errors.JaxRuntimeError as e:
         for message in (engine._WRAP_MESSAGE, engine._LAG_MESSAGE, engine._GROW_MESSAGE):
             if message in str(e):
