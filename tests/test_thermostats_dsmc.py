@@ -33,7 +33,10 @@ def _gaussian_a2_estimator(N, d, sets=200_000, seed=3):
     return a.mean(), a.std(ddof=1) / np.sqrt(a.size)
 
 
-@pytest.mark.parametrize("T_s", [0.05, 1.0, 20.0])
+# T_s = 0.05 and 20 (the internal units far from 1) in the slow suite: ~15 s each
+@pytest.mark.parametrize(
+    "T_s", [pytest.param(0.05, marks=pytest.mark.slow), 1.0, pytest.param(20.0, marks=pytest.mark.slow)]
+)
 def test_drag_at_alpha_1_is_the_maxwellian_at_xi2_over_2_gamma(T_s):
     # Elastic collisions conserve energy, so the bath alone sets the state: the Ornstein-Uhlenbeck
     # stationary Maxwellian at T = xi^2/(2 gamma) (docs/thermostats.md). The engine's T is the peculiar
@@ -48,7 +51,15 @@ def test_drag_at_alpha_1_is_the_maxwellian_at_xi2_over_2_gamma(T_s):
     assert abs(res.a2 - a2_ref) < 4 * np.hypot(res.a2_err, a2_ref_err), (res.a2, a2_ref)  # a2 = 0 (its bias)
 
 
-@pytest.mark.parametrize("alpha, gamma", [(0.0, 0.5), (0.3, 0.5), (0.3, 2.0), (0.5, 0.5)])
+@pytest.mark.parametrize(
+    "alpha, gamma",
+    [
+        pytest.param(0.0, 0.5, marks=pytest.mark.slow),
+        (0.3, 0.5),
+        (0.3, 2.0),
+        pytest.param(0.5, 0.5, marks=pytest.mark.slow),
+    ],
+)
 def test_drag_steady_a2_against_first_sonine(alpha, gamma):
     # The first-Sonine a2_s of drag (docs/thermostats.md) interpolates between (1.10) (gamma -> 0) and 0;
     # the truncation itself is good to a few per cent (white noise at alpha = 0.3: DSMC 0.0638 against
@@ -115,8 +126,8 @@ def test_drag_kovacs_programme_runs_and_echoes_its_bath(monkeypatch):
     monkeypatch.setenv("GRANULAR_JAX_CACHE", "")
     p = kovacs_programme("cooling", 0.0, temperature_change=0.3, tau_max=0.5, n_outputs=3)
     res = run_programme(
-        p, alpha=0.3, dim=2, particles=64, realisations=32, thermostat=Thermostat("drag", 0.3),
-        calibration_realisations=64, calibration_tau=5.0, progress=False,
+        p, alpha=0.3, dim=2, particles=64, realisations=16, thermostat=Thermostat("drag", 0.3),
+        calibration_realisations=32, calibration_tau=3.0, progress=False,
     )  # fmt: skip
     j = res.to_json()
     assert j["thermostat"] == "drag" and j["drag"] == 0.3
