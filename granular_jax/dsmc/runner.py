@@ -257,10 +257,8 @@ class Runner:
                 piece = np.minimum(tt, self.t0 + _GAUSSIAN_PIECE / g)
                 self._run_until(piece, crossing=0, T_cross=None, n_stop=None, bar=bar)
                 self.sync(piece)
-        elif g > 0:
-            # crossing and count stops end at a realisation's own event: no piece boundary to place, so the
-            # engine's guard (engine._check_lag) stops a stage that runs past gamma_G t = 27 instead
-            pass
+        # (crossings and count stops end at a realisation's own event: no piece boundary to place there, so
+        # the engine's guard, engine._check_lag, stops such a stage that runs past gamma_G t = 27 instead)
         self._run_until(t_target, crossing=crossing, T_cross=T_cross, n_stop=n_stop, bar=bar)
 
     def _run_until(self, t_target, *, crossing, T_cross, n_stop, bar):
