@@ -123,7 +123,9 @@ def test_block_cut_at_majorant_raises():
 
 def test_block_cut_at_adaptations_and_crossings():
     r, _ = _run(8)
-    assert np.all(np.asarray(r.state.n_adapt)[: r.R] >= 2)  # T: 1 -> 0.5 is ~3 adaptations of 10% in sqrt(T)
+    # the window cools from T_s = 0.72 to 0.5: sqrt(T) falls by 17%, one or two adaptations of 10% each
+    n = np.asarray(r.state.n_adapt)[: r.R]
+    assert np.all(n >= 1) and np.sum(n) >= 1.5 * r.R, n
 
 
 def test_block_with_groups_devices_and_realisation_counts_bit_identical():

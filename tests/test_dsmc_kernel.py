@@ -35,6 +35,29 @@ def _one_collision(d):
         np.testing.assert_allclose(lost, (1 - alpha**2) / 4 * gs**2, rtol=1e-9, atol=1e-14)
 
 
+@pytest.mark.parametrize("d", [2, 3])
+def test_engine_velocity_change_is_collide_after_impact_direction(d):
+    # the engine's per-component form (collisions.velocity_change) against the one-pair functions, float64
+    with jax.enable_x64(True):
+        g = np.random.default_rng(5)
+        M = 64
+        vi, vj = g.standard_normal((M, d)), g.standard_normal((M, d))
+        u = g.random((M, d - 1))
+        gv = vi - vj
+        gn = np.linalg.norm(gv, axis=1)
+        for alpha in (0.0, 0.3, 1.0):
+            dv, cos_t = collisions.velocity_change(
+                [jnp.asarray(gv[:, k]) for k in range(d)],
+                jnp.asarray(gn),
+                [jnp.asarray(u[:, k]) for k in range(d - 1)],
+                alpha,
+            )
+            s, c = jax.vmap(collisions.impact_direction)(jnp.asarray(gv / gn[:, None]), jnp.asarray(u))
+            a, _ = jax.vmap(collisions.collide, in_axes=(0, 0, 0, None))(jnp.asarray(vi), jnp.asarray(vj), s, alpha)
+            np.testing.assert_allclose(np.stack([np.asarray(x) for x in dv], -1), vi - np.asarray(a), atol=1e-12)
+            np.testing.assert_allclose(np.asarray(cos_t), np.asarray(c), atol=1e-12)
+
+
 @pytest.mark.parametrize("d,mean_cos", [(2, math.pi / 4), (3, 2 / 3)])
 def test_impact_direction_is_weighted_by_cos_theta(d, mean_cos):
     # density ~ cos(theta) on the hemisphere: <cos> = pi/4 (d = 2), 2/3 (d = 3)

@@ -124,3 +124,27 @@ def test_blocks_with_first_realisation_concatenate_to_the_whole_run():
     for k, rec in enumerate(rec_all):
         for key in ("T", "a2", "s"):
             np.testing.assert_array_equal(rec[key], np.concatenate([b[k][key] for b in blocks], axis=0))
+
+
+@pytest.mark.parametrize("dim", [2, 3])
+def test_a_realisation_alone_is_bit_identical_to_itself_among_others(dim):
+    # one realisation, or groups of one, would be one-lane arrays, which XLA:CPU compiles to scalar code that
+    # rounds differently (found at d = 3, K = 1): the Runner never makes a group of one (idle padding)
+    def run(R, group_size=None):
+        r = Runner(
+            alpha=0.3, dim=dim, particles=16, realisations=R, seed=2, progress=False, devices=ONE, group_size=group_size
+        )
+        r.init_velocities("maxwellian", T=1.0)
+        r.set_drive(1.0)
+        r.start_stage()
+        T = []
+        for k in (1, 2, 3):
+            r.run_until(0.3 * k)
+            T.append(r.sync(0.3 * k)["T"])
+        return np.array(T), r.velocities()
+
+    (T5, v5), (T1, v1), (Tg, vg) = run(5), run(1), run(5, group_size=1)
+    np.testing.assert_array_equal(T5[:, :1], T1)
+    np.testing.assert_array_equal(v5[:1], v1)
+    np.testing.assert_array_equal(T5, Tg)
+    np.testing.assert_array_equal(v5, vg)

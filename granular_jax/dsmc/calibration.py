@@ -201,9 +201,9 @@ def calibrate(
         scheme=scheme,
         dtype=dtype,
         seed=CALIBRATION_SEED,
-        version=4,
+        version=5,
         **p,
-    )  # 4: padded groups, majorant follows T in crossing stages (3: integer clock)
+    )  # 5: majorant reset to G_MAX0 at every sync, new collision arithmetic (4: padded groups, majorant follows T)
     if th.kind != "white":  # (white keeps its cache keys)
         settings.update(th.settings())
         if th.kind == "drag":

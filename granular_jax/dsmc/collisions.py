@@ -21,7 +21,7 @@ import jax.numpy as jnp
 
 from .rng import unit_circle
 
-__all__ = ["beta1", "collide", "impact_direction", "majorant_time_step", "energy_loss"]
+__all__ = ["beta1", "collide", "impact_direction", "velocity_change", "majorant_time_step", "energy_loss"]
 
 
 def beta1(dim: int) -> float:
@@ -37,7 +37,7 @@ def majorant_time_step(g_max, particles: int, dim: int):
 def _perp_basis(n):
     # Duff et al. (2017), branchless orthonormal basis around the unit vector n (d = 3).
     x, y, z = n[0], n[1], n[2]
-    s = jnp.where(z >= 0, 1.0, -1.0).astype(n.dtype)
+    s = jnp.where(z >= 0, 1.0, -1.0).astype(x.dtype)
     a = -1.0 / (s + z)
     b = x * y * a
     e1 = jnp.stack([1.0 + s * x * x * a, s * b, -s * x])
@@ -75,6 +75,39 @@ def collide(vi, vj, sigma_hat, alpha):
     gs = jnp.dot(vi - vj, sigma_hat)
     dv = (0.5 * (1.0 + alpha) * gs) * sigma_hat
     return vi - dv, vj + dv
+
+
+def velocity_change(g, gn, u, alpha):
+    """`collide` after `impact_direction`, written per component for the engine's (R, K) lanes.
+
+    `g`: the d components of v_i - v_j, `gn` = |g|, `u`: the d - 1 uniforms of `impact_direction`.
+    Returns (dv, cos_theta) with dv the d components of (1+alpha)/2 (g.sigma_hat) sigma_hat, so that
+    v_i' = v_i - dv, v_j' = v_j + dv (rule (1.1)). Elementwise on each component, so XLA fuses it into one
+    loop (a vmapped `collide` on (d,) vectors costs a dot product and a stack per pair).
+    """
+    d = len(g)
+    h = 0.5 * (1.0 + alpha)
+    safe = jnp.where(gn > 0, gn, 1.0).astype(gn.dtype)
+    g_hat = [x / safe for x in g]
+    if d == 2:
+        # sigma_hat = c g_hat + b g_hat_perp, then (g . sigma_hat) sigma_hat, as `collide`. (The same vector as
+        # (c g + b g_perp) c / |g| without the divide, but XLA contracted that form into FMAs differently in
+        # different group sizes, which changed a realisation's last bits with the realisations beside it.)
+        b = 2.0 * u[0] - 1.0  # impact parameter, as impact_direction
+        c = jnp.sqrt(jnp.maximum(1.0 - b * b, 0.0))
+        sig = [c * g_hat[0] - b * g_hat[1], c * g_hat[1] + b * g_hat[0]]
+        f = h * (g[0] * sig[0] + g[1] * sig[1])
+        return [f * sig[0], f * sig[1]], c
+    if d == 3:
+        b2 = u[0]
+        c = jnp.sqrt(1.0 - b2)
+        sn = jnp.sqrt(b2)
+        cp, sp = unit_circle(u[1], gn.dtype.type)
+        e1, e2 = _perp_basis(g_hat)
+        sig = [c * g_hat[k] + sn * (cp * e1[k] + sp * e2[k]) for k in range(3)]
+        f = h * (g[0] * sig[0] + g[1] * sig[1] + g[2] * sig[2])
+        return [f * x for x in sig], c
+    raise ValueError(f"dim must be 2 or 3, got {d}")
 
 
 def energy_loss(g_dot_sigma, alpha):

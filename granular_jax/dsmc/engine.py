@@ -27,7 +27,7 @@ import jax
 import jax.numpy as jnp
 
 from . import rng, thermostat
-from .collisions import beta1, collide, impact_direction
+from .collisions import beta1, velocity_change
 from .state import Config, Ensemble
 
 __all__ = ["advance", "synchronise", "sharded", "trace_counts"]
@@ -38,6 +38,12 @@ _WRAP_MESSAGE = (
 )
 
 _RAISE = 1.1
+# The majorant at every synchronisation, in units of sqrt(T) (the internal T is 1 there): one value for
+# every realisation, so the realisations of a group need the same number of candidates to reach an output
+# (a group's loop runs until its slowest realisation is there) and the acceptance, on which the time
+# counter's T_s depends at O(p/N) (docs/dsmc.md), is the same in every stage with outputs. Violations
+# are then ~1e-6 per candidate (erfc-like tails of |g|; counted in `n_viol`).
+G_MAX0 = 7.5
 _ADAPT_BAND = 0.9  # crossing stages: g_max rescaled with sqrt(T) once sqrt(T) has moved by 10%
 
 
@@ -81,61 +87,59 @@ def _step(cfg: Config, state: Ensemble, alpha, xi2, rate, target, T_cross, n_sto
     t_k = state.t_ref[:, None] + (state.k_cand[:, None] + kk).astype(dt) * step[:, None]  # (R, K)
     base = (~state.done)[:, None] & (t_k <= target[:, None])
     if K > 1:  # a particle already in an earlier pair of the block ends the prefix before it
-        same = (ij[:, :, None, :, None] == ij[:, None, :, None, :]).any(axis=(-1, -2))  # (R, K, K)
-        conflict = jnp.any(same & (kk[None, :] < kk[:, None]), axis=-1)
-        base = base & (jnp.cumsum(conflict, axis=1, dtype=jnp.int32) == 0)
+        base = base & ~_cum_or(_repeats(i, j))
 
     rows = state.vs.at[ar[:, None, None], ij].get(mode="promise_in_bounds")  # (R, K, 2, d + 1)
-    vij_old = rows[..., :d]
     s_old = rows[..., d]
-    vij = vij_old
+    # the pair's components as (R, K) lanes: every formula below is elementwise (fused loops)
+    vi = [rows[..., 0, c] for c in range(d)]
+    vj = [rows[..., 1, c] for c in range(d)]
     drag = cfg.thermostat == "drag"
     if drag:
         # friction + noise: each touched particle is brought from its last touch t_i (column d) to t_k by the
         # exact Ornstein-Uhlenbeck transition (docs/thermostats.md), lazily as the white noise is
-        r3 = rate[:, None, None]
-        lag = jnp.maximum(t_k[..., None] - s_old, 0)  # (R, K, 2)
-        vij = vij * jnp.exp(-r3 * lag)[..., None]
+        r2 = rate[:, None]
+        lag_i, lag_j = (jnp.maximum(t_k - s_old[..., p], 0) for p in (0, 1))
+        fi, fj = jnp.exp(-r2 * lag_i), jnp.exp(-r2 * lag_j)
+        vi, vj = [x * fi for x in vi], [x * fj for x in vj]
         if cfg.noise:
-            var = xi2[:, None, None] * (-jnp.expm1(-2 * r3 * lag)) / (2 * r3)
-            z0, z1 = rng.normal_pairs(w[..., 2 : 2 + d], w[..., 2 + d : 2 + 2 * d], dt)
-            vij = vij + jnp.sqrt(var)[..., None] * jnp.stack([z0, z1], axis=-2)
+            ai, aj = (jnp.sqrt(xi2[:, None] * (-jnp.expm1(-2 * r2 * lag)) / (2 * r2)) for lag in (lag_i, lag_j))
     elif cfg.noise:
         level = thermostat.level_at(_per_candidate(state), xi2[:, None], t_k, cfg.scheme)  # (R, K) or (R, 1)
         level = jnp.broadcast_to(level, (R, K))
-        amp = jnp.sqrt(jnp.maximum(level[..., None] - s_old, 0))
-        z0, z1 = rng.normal_pairs(w[..., 2 : 2 + d], w[..., 2 + d : 2 + 2 * d], dt)  # (R, K, d) each
-        vij = vij + amp[..., None] * jnp.stack([z0, z1], axis=-2)
+        ai, aj = (jnp.sqrt(jnp.maximum(level - s_old[..., p], 0)) for p in (0, 1))
+    if cfg.noise:
+        # the normals on (R, K, d) arrays, as before the per-component step: their log and polynomials are
+        # then evaluated by the same (vector) code whatever R and K, which keeps every realisation's bits
+        # independent of the group size (on (R, K) lanes, R = K = 1 took a scalar path with other rounding)
+        z0, z1 = rng.normal_pairs(w[..., 2 : 2 + d], w[..., 2 + d : 2 + 2 * d], dt)  # particle i's, j's
+        vi = [x + ai * z0[..., c] for c, x in enumerate(vi)]
+        vj = [x + aj * z1[..., c] for c, x in enumerate(vj)]
 
-    vi, vj = vij[..., 0, :], vij[..., 1, :]
-    g = vi - vj
-    gn = jnp.sqrt(jnp.sum(g * g, axis=-1))  # (R, K)
+    g = [x - y for x, y in zip(vi, vj)]
+    gn2 = sum(x * x for x in g)
+    gn = jnp.sqrt(gn2)  # (R, K)
     viol = gn > state.g_max[:, None]
     g_max_k = jnp.where(viol, dt(_RAISE) * gn, state.g_max[:, None])
-    safe = jnp.where(gn > 0, gn, dt(1))
-    ghat = g / safe[..., None]
     o = 2 + 2 * d
-    u_sig = rng.uniform(w[..., o : o + d - 1], dt)  # (R, K, d - 1)
-    flat = lambda x: x.reshape((R * K,) + x.shape[2:])  # noqa: E731
-    sig_hat, cos_t = jax.vmap(impact_direction)(flat(ghat), flat(u_sig))
-    cos_t = cos_t.reshape(R, K)
     u_acc = rng.uniform(w[..., o + d - 1], dt)
     acc_raw = u_acc * g_max_k < gn  # before the prefix cut
-    vi_new, vj_new = jax.vmap(collide, in_axes=(0, 0, 0, None))(flat(vi), flat(vj), sig_hat, alpha)
-    vi_new, vj_new = vi_new.reshape(R, K, d), vj_new.reshape(R, K, d)
-    vi_new = jnp.where(acc_raw[..., None], vi_new, vi)
-    vj_new = jnp.where(acc_raw[..., None], vj_new, vj)
-    new_pair = jnp.stack([vi_new, vj_new], axis=-2)  # (R, K, 2, d)
+    dv, cos_t = velocity_change(g, gn, [rng.uniform(w[..., o + k], dt) for k in range(d - 1)], alpha)
+    vi_new = [jnp.where(acc_raw, x - y, x) for x, y in zip(vi, dv)]
+    vj_new = [jnp.where(acc_raw, x + y, x) for x, y in zip(vj, dv)]
     if drag:
-        new_s = jnp.broadcast_to(t_k[..., None], (R, K, 2))  # the touch time
+        new_s = (t_k, t_k)  # the touch time
     else:
-        new_s = jnp.broadcast_to(level[..., None], (R, K, 2)) if cfg.noise else s_old
+        new_s = (level, level) if cfg.noise else (s_old[..., 0], s_old[..., 1])
+    if cfg.crossing:  # (R, K, 2, d) pairs before and after, for the tracked sums
+        vij_old = rows[..., :d]
+        new_pair = jnp.stack([jnp.stack(vi_new, axis=-1), jnp.stack(vj_new, axis=-1)], axis=-2)
 
     # Events after which the next candidate follows another rule: the block ends right after the first.
     event = viol
-    n_acc_k = state.n_acc[:, None] + jnp.cumsum(acc_raw, axis=1, dtype=jnp.int32)
+    n_acc_k = state.n_acc[:, None] + _cumsum(acc_raw.astype(jnp.int32))
     if cfg.noise and cfg.scheme == "kicks":
-        since_k = state.since_kick[:, None] + jnp.cumsum(acc_raw, axis=1, dtype=jnp.int32)
+        since_k = state.since_kick[:, None] + _cumsum(acc_raw.astype(jnp.int32))
         kick = acc_raw & (since_k >= cfg.kick_every)
         event = event | kick
     if cfg.count_stop:
@@ -147,22 +151,20 @@ def _step(cfg: Config, state: Ensemble, alpha, xi2, rate, target, T_cross, n_sto
         # tracked as if every particle sat at t = 0: kin = sum |v_i|^2 e^{2 r t_i}, mom = sum v_i e^{r t_i},
         # sig_sum = sum (e^{2 r t_i} - 1); at t_k each decays by e^{-2 r t_k} (e^{-r t_k}) and owes the noise
         # variance xi^2 (1 - e^{-2 r (t_k - t_i)}) / (2 r) per component
-        h_old, h_new = jnp.exp(r3 * s_old), jnp.exp(rate[:, None] * t_k)[..., None]  # (R, K, 2)
-        kin_k = state.kin[:, None] + jnp.cumsum(
-            jnp.sum(new_pair**2 * (h_new**2)[..., None] - vij_old**2 * (h_old**2)[..., None], axis=(-1, -2)), axis=1
+        h_old, h_new = jnp.exp(rate[:, None, None] * s_old), jnp.exp(rate[:, None] * t_k)[..., None]  # (R, K, 2)
+        kin_k = state.kin[:, None] + _cumsum(
+            jnp.sum(new_pair**2 * (h_new**2)[..., None] - vij_old**2 * (h_old**2)[..., None], axis=(-1, -2))
         )
-        mom_k = state.mom[:, None] + jnp.cumsum(
-            jnp.sum(new_pair * h_new[..., None] - vij_old * h_old[..., None], axis=-2), axis=1
-        )
-        sig_k = state.sig_sum[:, None] + jnp.cumsum(jnp.sum(h_new**2 - h_old**2, axis=-1), axis=1)
+        mom_k = state.mom[:, None] + _cumsum(jnp.sum(new_pair * h_new[..., None] - vij_old * h_old[..., None], axis=-2))
+        sig_k = state.sig_sum[:, None] + _cumsum(jnp.sum(h_new**2 - h_old**2, axis=-1))
         D = jnp.exp(-2 * rate[:, None] * t_k)  # (R, K)
         pending = xi2[:, None] * (N - D * (N + sig_k)) / (2 * rate[:, None]) if cfg.noise else dt(0)
         T_est = (D * kin_k - D * jnp.sum(mom_k * mom_k, axis=-1) / N + d * (1 - 1 / N) * pending) / (d * N)
     elif cfg.crossing:
-        kin_k = state.kin[:, None] + jnp.cumsum(jnp.sum(new_pair**2 - vij_old**2, axis=(-1, -2)), axis=1)
-        mom_k = state.mom[:, None] + jnp.cumsum(jnp.sum(new_pair - vij_old, axis=-2), axis=1)
+        kin_k = state.kin[:, None] + _cumsum(jnp.sum(new_pair**2 - vij_old**2, axis=(-1, -2)))
+        mom_k = state.mom[:, None] + _cumsum(jnp.sum(new_pair - vij_old, axis=-2))
         if cfg.noise:
-            sig_k = state.sig_sum[:, None] + jnp.cumsum(jnp.sum(new_s - s_old, axis=-1), axis=1)
+            sig_k = state.sig_sum[:, None] + _cumsum(new_s[0] + new_s[1] - s_old[..., 0] - s_old[..., 1])
             if cfg.scheme == "kicks":  # a kick at k raises the level owed to every particle from then on
                 lev_after = jnp.where(
                     kick,
@@ -200,7 +202,7 @@ def _step(cfg: Config, state: Ensemble, alpha, xi2, rate, target, T_cross, n_sto
         event = event | adapt
     adapting = (cfg.crossing and cfg.adapt_majorant) or schedule
 
-    valid = base & (jnp.cumsum(event, axis=1, dtype=jnp.int32) - event == 0)  # a prefix: (R, K)
+    valid = base & ~_cum_or(event, exclusive=True)  # a prefix: (R, K)
     L = jnp.sum(valid, axis=1, dtype=jnp.int32)
     last = jnp.maximum(L - 1, 0)
     any_ = L > 0
@@ -211,7 +213,9 @@ def _step(cfg: Config, state: Ensemble, alpha, xi2, rate, target, T_cross, n_sto
     acc = valid & acc_raw
 
     # write the prefix's pairs back; the rest go out of bounds (distinct indices) and are dropped
-    new_rows = jnp.concatenate([new_pair, new_s[..., None]], axis=-1)
+    new_rows = jnp.stack(
+        [jnp.stack(vi_new + [new_s[0]], axis=-1), jnp.stack(vj_new + [new_s[1]], axis=-1)], axis=-2
+    )  # (R, K, 2, d + 1)
     if K == 1:  # one pair: write it back unchanged where the candidate is not taken (no bounds checks)
         new_rows = jnp.where(valid[..., None, None], new_rows, rows)
         vs = state.vs.at[ar[:, None, None], ij].set(new_rows, mode="promise_in_bounds", unique_indices=True)
@@ -220,8 +224,7 @@ def _step(cfg: Config, state: Ensemble, alpha, xi2, rate, target, T_cross, n_sto
         idx = jnp.where(valid[..., None], ij, oob)
         vs = state.vs.at[ar[:, None, None], idx].set(new_rows, mode="drop", unique_indices=True)
 
-    gsig = gn * cos_t
-    gsig2 = gsig * gsig
+    gsig2 = gn2 * (cos_t * cos_t)  # (g . sigma_hat)^2
     counter = state.counter + L.astype(jnp.uint32)
     changed = any_ & at_last(viol)
     if adapting:
@@ -271,6 +274,47 @@ def _step(cfg: Config, state: Ensemble, alpha, xi2, rate, target, T_cross, n_sto
         done, t_stop = done | rc, jnp.where(rc, t_last, t_stop)
     changes.update(done=done, t_stop=t_stop)
     return eqx_replace(state, **changes)
+
+
+# Prefix operations along the block axis (axis 1, length K), written column by column: K elementwise
+# steps on (R,) columns that XLA:CPU fuses into one loop, where `cumsum` (a reduce-window), shifted pads,
+# or a (R, K, K) comparison reduced over two axes were separate, poorly vectorised kernels (~30% of a
+# K = 8 step).
+def _columns(x):
+    return [x[:, k] for k in range(x.shape[1])]
+
+
+def _cumsum(x):
+    """Inclusive prefix sum along axis 1."""
+    out = _columns(x)
+    for k in range(1, len(out)):
+        out[k] = out[k - 1] + out[k]
+    return jnp.stack(out, axis=1)
+
+
+def _cum_or(x, exclusive: bool = False):
+    """Inclusive (or exclusive: entries before k only) prefix OR of a boolean (R, K) along axis 1."""
+    cols = _columns(x)
+    out, run = [], jnp.zeros_like(cols[0])
+    for c in cols:
+        if exclusive:
+            out.append(run)
+        run = run | c
+        if not exclusive:
+            out.append(run)
+    return jnp.stack(out, axis=1)
+
+
+def _repeats(i, j):
+    """(R, K) bool: pair k shares a particle with an earlier pair m < k of its block (i, j: (R, K) indices)."""
+    ic, jc = _columns(i), _columns(j)
+    out = [jnp.zeros(i.shape[:1], bool)]
+    for k in range(1, len(ic)):
+        hit = out[0]
+        for m in range(k):
+            hit = hit | (ic[k] == ic[m]) | (ic[k] == jc[m]) | (jc[k] == ic[m]) | (jc[k] == jc[m])
+        out.append(hit)
+    return jnp.stack(out, axis=1)
 
 
 def _per_candidate(state):
@@ -411,43 +455,43 @@ def _synchronise(state: Ensemble, xi2, rate, t_sync, extra_var, cfg: Config):
         else:
             level = state.sig_base + extra_var
         v = thermostat.flush(state.vs[..., :d], state.vs[..., d], level, state.key, state.counter)
-    v = v - jnp.mean(v, axis=1, keepdims=True)
-    c2 = jnp.sum(v * v, axis=-1)  # (R, N)
+    # Moments over the particles, one velocity component at a time: reductions along the minor axis of
+    # (R, N) arrays, which XLA:CPU vectorises (over (R, N, d) with d minor they cost ~3x as much)
+    comps = [v[..., k] for k in range(d)]
+    comps = [c - jnp.mean(c, axis=1, keepdims=True) for c in comps]  # centre-of-mass velocity removed
+    c2 = sum(c * c for c in comps)  # (R, N)
     m2 = jnp.mean(c2, axis=1)
     m4 = jnp.mean(c2 * c2, axis=1)
+    m6 = jnp.mean(c2 * c2 * c2, axis=1)
     T_int = m2 / d
     a2 = (d / (d + 2)) * m4 / (m2 * m2) - 1
-    # a3 from <c^6>/<c^6>_M = 1 + 3 a2 - a3 (observables.py, Eq. a3-def), <|v|^6>_M = d(d+2)(d+4) T^3, on its own
-    # copy of v: sharing c2 with the lines above changed how XLA fuses them, and a2 in its last bits
-    cb = jnp.sum(jnp.square(jax.lax.optimization_barrier(v)), axis=-1)
-    mb2, mb4, mb6 = (jnp.mean(cb**k, axis=1) for k in (1, 2, 3))
-    a3 = 1 + 3 * ((d / (d + 2)) * mb4 / (mb2 * mb2) - 1) - (d * d / ((d + 2) * (d + 4))) * mb6 / (mb2 * mb2 * mb2)
+    # a3 from <c^6>/<c^6>_M = 1 + 3 a2 - a3 (observables.py, Eq. a3-def), <|v|^6>_M = d(d+2)(d+4) T^3
+    a3 = 1 + 3 * a2 - (d * d / ((d + 2) * (d + 4))) * m6 / (m2 * m2 * m2)
     lam = 1 / jnp.sqrt(T_int)
-    v = v * lam[:, None, None]
-    z = jnp.zeros((R,), v.dtype)
+    comps = [c * lam[:, None] for c in comps]
+    z = jnp.zeros((R,), T_int.dtype)
     t_new = (state.t - t_sync) / lam
     extra = {"since_kick": jnp.zeros((R,), jnp.int32)} if cfg.scheme == "kicks" else {}
     state = eqx_replace(
         state,
-        vs=jnp.concatenate([v, jnp.zeros((R, N, 1), v.dtype)], axis=-1),
+        vs=jnp.stack(comps + [jnp.zeros((R, N), T_int.dtype)], axis=-1),
         sig_base=z,
         t_base=z,  # both schemes: nothing is owed after the sync (kicks: also when the noise is off)
         t=t_new,
         t_ref=t_new,
         k_cand=jnp.zeros((R,), jnp.int32),
-        # The majorant keeps its value relative to sqrt(T): relative to the internal T of 1 at the last
-        # sync, or to T_adapt where a crossing stage has re-adapted it (T_adapt = 1 otherwise). Scaling
-        # it with the velocities would leave it 2x too small after a Gaussian kick to 4 T (and every
-        # candidate a violation).
-        g_max=state.g_max / jnp.sqrt(state.T_adapt),
+        # The majorant restarts at G_MAX0 sqrt(T) (internal T = 1 after renormalising): raises and crossing
+        # adaptations last until the next synchronisation only. Scaling the old g_max with the velocities
+        # instead would leave it 2x too small after a Gaussian kick to 4 T (every candidate a violation).
+        g_max=jnp.full((R,), G_MAX0, T_int.dtype),
         counter=state.counter + 1,
         w=block_words(state.key, state.counter + 1, state.w.shape[1], d),
         gs2=z,
-        kin=jnp.sum(v * v, axis=(1, 2)),
-        mom=jnp.sum(v, axis=1),
+        kin=jnp.sum(c2, axis=1) * (lam * lam),
+        mom=jnp.stack([jnp.sum(c, axis=1) for c in comps], axis=-1),
         sig_sum=z,
         t_stop=z,
-        T_adapt=jnp.ones((R,), v.dtype),  # the internal T after renormalising
+        T_adapt=jnp.ones((R,), T_int.dtype),  # the internal T after renormalising
         **extra,
     )
     return _check_counter(state, counter0), lam, T_int, a2, a3

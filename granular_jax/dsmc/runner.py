@@ -31,8 +31,8 @@ from .validate import check_settings
 __all__ = ["Runner"]
 
 _GAUSSIAN_PIECE = 5.0  # gamma_G t per piece of a long interval under the Gaussian thermostat (run_until)
-_G_MAX0 = 7.0  # initial majorant in units of sqrt(T): violations are then rare (they are corrected, but each
-# corrected candidate is tested against a majorant chosen after seeing it, a small bias when frequent)
+_G_MAX0 = engine.G_MAX0  # initial majorant in units of sqrt(T), as at every synchronisation: violations are then
+# rare (they are corrected, but each corrected candidate is tested against a majorant chosen after seeing it)
 
 
 class Runner:
@@ -146,7 +146,10 @@ class Runner:
         if isinstance(group_size, bool) or int(group_size) != group_size or group_size < 1:
             raise ValueError(f"group-size must be an integer >= 1 (realisations stepped together), got {group_size}")
         self.groups = -(-per_device // min(int(group_size), per_device))  # groups per device
-        self.group_size = -(-per_device // self.groups)  # as even as possible: the least padding
+        # as even as possible (the least padding), and never a single realisation: XLA:CPU compiles one-lane
+        # arrays to scalar code that rounds differently (FMA contraction), so a realisation alone in its group
+        # (R = 1, or group size 1 at K = 1) would not be bit-identical to itself among others
+        self.group_size = max(2, -(-per_device // self.groups))
         self.Rp = ndev * self.groups * self.group_size  # realisations in the state, idle padding included
 
     def _pad(self, x):
