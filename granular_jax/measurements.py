@@ -218,7 +218,8 @@ class BenchResult(_Measurement):
     - `alpha`, `dim`, `particles`, `realisations`, `dtype`, `seed`, `scheme`: the run's settings.
     - `timed_collisions_per_particle`, `relax_collisions_per_particle`: requested timed and warm-up lengths;
       `dtau`: output interval in tau (1.18); `outputs`: timed outputs.
-    - `devices`, `group_size`, `groups_per_device`, `candidates_per_step` (K), `backend`: how it ran.
+    - `devices`, `group_size`, `groups_per_device`, `candidates_per_step` (K), `backend`: how it ran;
+      `processes`: worker processes (1: this process; `dsmc.processes`), whose CPU time `cpu_seconds` sums.
     """
 
     candidates_per_s: float
@@ -259,3 +260,4 @@ class BenchResult(_Measurement):
     groups_per_device: int
     candidates_per_step: int
     backend: str
+    processes: int = 1

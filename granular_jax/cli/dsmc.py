@@ -49,6 +49,7 @@ def kovacs_from_args(programme, args):
         group_size=args.group_size,
         candidates_per_step=args.candidates_per_step,
         thermostat=thermostat_from_args(args),
+        processes=args.processes,
     )
     # --splits / --dask (add_split_options; commands without them run in one process)
     splits, dask = getattr(args, "splits", None), getattr(args, "dask", None)
@@ -56,6 +57,8 @@ def kovacs_from_args(programme, args):
         return run_programme(programme, **kw)
     from ..dsmc.split import run_split
 
+    if kw.pop("processes") not in (None, 1):
+        raise CLIError("--processes does not apply with --splits (each part runs in one process of its own)")
     if splits is None:
         raise CLIError("--dask needs --splits S (the number of parts to split the realisations into)")
     if args.out is None:
@@ -74,6 +77,7 @@ def _run_options(args):
         dtype=args.dtype,
         progress=args.progress,
         chunk=args.chunk,
+        processes=args.processes,
     )
 
 
@@ -125,6 +129,7 @@ def _bench(args):
         devices=None if ndev is None else jax.devices()[:ndev],
         group_size=args.group_size,
         candidates_per_step=args.candidates_per_step,
+        processes=args.processes,
     )
     return to_json_value(res)
 
@@ -226,6 +231,13 @@ def _register_bench(sub):
         default=None,
         metavar="K",
         help="candidates per realisation per loop iteration (default from N)",
+    )
+    p.add_argument(
+        "--processes",
+        type=int,
+        default=None,
+        metavar="P",
+        help="worker processes, one per core (default: one per core on a CPU for >= 2^17 particle-realisations)",
     )
     p.add_argument("--json", action="store_true", help="print JSON")
     p.set_defaults(func=_bench, text=_bench_text)

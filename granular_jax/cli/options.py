@@ -176,6 +176,14 @@ def add_dsmc_options(parser):
         "(default 8 at N >= 512, else 1; docs/performance.md)",
     )
     g.add_argument(
+        "--processes",
+        type=parse_int("--processes"),
+        default=None,
+        metavar="P",
+        help="worker processes, each pinned to a core with its block of the realisations (default: one per core "
+        "on a CPU for runs of >= 2^17 particle-realisations, else 1 = this process; results identical either way)",
+    )
+    g.add_argument(
         "--progress",
         action=argparse.BooleanOptionalAction,
         default=None,

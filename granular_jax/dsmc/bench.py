@@ -36,7 +36,7 @@ from .. import theory
 from ..measurements import BenchResult
 from ..precision import float64
 from .collisions import beta1
-from .runner import Runner
+from .processes import make_runner
 
 __all__ = ["bench"]
 
@@ -60,6 +60,11 @@ def _peak_memory(devices):
     return int(rss * (1 if sys.platform == "darwin" else 1024)), "process peak RSS (ru_maxrss)"
 
 
+def _cpu_seconds(r):
+    """CPU seconds of the processes running `r`: this one, or its workers (summed)."""
+    return r.cpu_seconds() if hasattr(r, "processes") else time.process_time()
+
+
 @float64
 def bench(
     *,
@@ -77,17 +82,20 @@ def bench(
     devices=None,
     group_size=None,
     candidates_per_step=None,
+    processes=None,
 ) -> BenchResult:
     """Candidates and accepted collisions per wall-clock second of the engine in the heated steady state.
 
     `collisions`, `relax_collisions`: timed and warm-up lengths in collisions per particle (at the
     theoretical collision frequency of T_s); `dtau`: output interval in tau (1.18), as `steady`.
-    `devices`, `group_size`, `candidates_per_step`: passed to `Runner` (None: every local device, groups
-    sized to the cache, K from N).
+    `devices`, `group_size`, `candidates_per_step`, `processes`: passed to `Runner` (None: every local device,
+    groups sized to the cache, K from N; worker processes as `run_programme`'s default).
+    With worker processes the CPU seconds and the peak memory are theirs (summed).
     Returns a `BenchResult` (fields: the module docstring and the type's).
     """
     t_build = time.perf_counter()
-    r = Runner(  # the engine's construction checks alpha, dim, N, R, dtype and scheme, once
+    r = make_runner(  # the engine's construction checks alpha, dim, N, R, dtype and scheme, once
+        processes=processes,
         alpha=alpha,
         dim=dim,
         particles=particles,
@@ -123,7 +131,6 @@ def bench(
     t0 = time.perf_counter()
     r.run_until(0.0)  # zero candidates: compiles the loop
     r.sync(0.0)  # compiles the synchronisation (a sync at t = 0 changes nothing physical)
-    np.asarray(r.state.t)
     compile_seconds = time.perf_counter() - t0
 
     r.start_stage()
@@ -137,7 +144,7 @@ def bench(
     n_out = max(1, int(math.ceil(collisions / nu / dt_out)))
     c0, a0 = r.counts()
     a2s, Tsamp = [], []
-    w0, p0 = time.perf_counter(), time.process_time()
+    w0, p0 = time.perf_counter(), _cpu_seconds(r)
     sync_seconds = 0.0
     for m in range(1, n_out + 1):
         t = t_start + m * dt_out
@@ -147,17 +154,19 @@ def bench(
         sync_seconds += time.perf_counter() - s0
         a2s.append(o["a2"])
         Tsamp.append(o["T"])
-    np.asarray(r.state.t)
-    seconds = time.perf_counter() - w0
-    cpu_seconds = time.process_time() - p0
+    seconds = time.perf_counter() - w0  # (sync returns host arrays: the loop has finished)
+    cpu_seconds = _cpu_seconds(r) - p0
     c1, a1 = r.counts()
     cand, acc = c1 - c0, a1 - a0
     a2r = np.mean(np.asarray(a2s), axis=0)
     Tr = np.mean(np.asarray(Tsamp), axis=0)
     R = realisations
     err = (lambda x: float(np.std(x, ddof=1) / math.sqrt(R))) if R > 1 else (lambda x: None)
-    peak, peak_kind = _peak_memory(r.devices)
-    state_bytes = int(sum(np.asarray(x).nbytes for x in jax.tree_util.tree_leaves(r.state)))
+    pooled = hasattr(r, "processes")
+    peak, peak_kind = r.peak_rss() if pooled else _peak_memory(r.devices)
+    state_bytes = (
+        r.state_bytes() if pooled else int(sum(np.asarray(x).nbytes for x in jax.tree_util.tree_leaves(r.state)))
+    )
     return BenchResult(
         candidates_per_s=cand / seconds,
         collisions_per_s=acc / seconds,
@@ -197,4 +206,5 @@ def bench(
         groups_per_device=r.groups,
         candidates_per_step=r.block,
         backend=jax.default_backend(),
+        processes=getattr(r, "processes", 1),
     )

@@ -26,6 +26,7 @@ from .. import theory
 from ..measurements import Calibration
 from ..precision import float64
 from ..thermostats import check_thermostat
+from .processes import make_runner
 from .runner import Runner
 
 __all__ = ["calibrate", "CALIBRATION_SEED", "DEFAULTS", "realisations_for_run"]
@@ -174,6 +175,7 @@ def calibrate(
     at_least=False,
     thermostat=None,
     T_s=None,
+    processes=None,
 ) -> Calibration:
     """Measure c (T_s = c xi^(4/3)) and a2_s for these settings; cached per settings.
 
@@ -183,7 +185,8 @@ def calibrate(
     `thermostat_theory.drive_for(T_s)`, used as T_s^DSMC(xi) = c T_s^Sonine(xi) near that T_s.
 
     `at_least`: a cached calibration of the same settings with more realisations serves too (the run
-    only needs its error to be small enough). Returns a `Calibration` (c, c_err, a2_steady, a2_steady_err,
+    only needs its error to be small enough). `processes`: as `run_programme`'s (not part of the cache key:
+    results are identical whatever it is). Returns a `Calibration` (c, c_err, a2_steady, a2_steady_err,
     settings); the caches hold its JSON form.
     """
     alpha = float(alpha)
@@ -227,7 +230,8 @@ def calibrate(
                 return Calibration.from_mapping(hit)
         except (OSError, ValueError):
             pass
-    runner = Runner(
+    runner = make_runner(
+        processes=processes,
         alpha=alpha,
         dim=dim,
         particles=particles,

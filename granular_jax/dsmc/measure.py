@@ -17,7 +17,7 @@ from ..measurements import CoolingResult, SteadyResult
 from ..precision import float64
 from . import observables as obs
 from .calibration import progress_bar
-from .runner import Runner
+from .processes import make_runner
 
 __all__ = ["steady", "cool"]
 
@@ -40,13 +40,15 @@ def steady(
     kick_every=None,
     thermostat=None,
     temperature=None,
+    processes=None,
 ) -> SteadyResult:
     """Heated steady state: a2, a2_err, a3, a3_err, T, T_err with T in units of T_s of (1.11) (measured over `tau`
     after `relax_tau` of relaxation, both in the rescaled time (1.18)); also the bias-corrected a2, a3 and theory.
     `thermostat` (docs/thermostats.md): white (default), gaussian (at gamma_G = 1) or drag (at the first-Sonine
     drive of `temperature`, default 1; at alpha = 1 the times are in units of 1/gamma). Returns a `SteadyResult`."""
     t0 = time.perf_counter()
-    r = Runner(  # the engine's construction checks alpha, dim, N, R, dtype and scheme, once
+    r = make_runner(  # the engine's construction checks alpha, dim, N, R, dtype and scheme, once
+        processes=processes,
         alpha=alpha,
         dim=dim,
         particles=particles,
@@ -131,6 +133,7 @@ def cool(
     dlnT=0.1,
     progress=None,
     chunk=20000,
+    processes=None,
 ) -> CoolingResult:
     """Free cooling from a Maxwellian at T = 1 (xi = 0): Haff's law and the homogeneous cooling state.
 
@@ -143,7 +146,8 @@ def cool(
     form (1 - alpha^2)/d (1 + 3 a2/16)/(1 - a2/16) with the bias-corrected a2. Returns a `CoolingResult`.
     """
     t0 = time.perf_counter()
-    r = Runner(  # the engine's construction checks alpha, dim, N, R and dtype, once
+    r = make_runner(  # the engine's construction checks alpha, dim, N, R and dtype, once
+        processes=processes,
         alpha=alpha,
         dim=dim,
         particles=particles,

@@ -25,6 +25,7 @@ from . import observables as obs
 from .backend import DSMCEngine
 from .calibration import calibrate
 from .ensemble import kovacs_statistics
+from .processes import make_runner
 from .runner import Runner
 
 __all__ = ["run_programme", "execute", "kovacs_result", "calibration_of", "finish"]
@@ -84,6 +85,7 @@ def run_programme(
     group_size=None,
     candidates_per_step=None,
     thermostat=None,
+    processes=None,
 ) -> KovacsResult:
     """Run a Kovacs-type programme with DSMC and return the final stage's outputs as a `KovacsResult`.
 
@@ -103,6 +105,9 @@ def run_programme(
       together on a device (default sized to the cache). Per-realisation results are identical whatever
       the devices, the group size or the realisation count. `candidates_per_step`: K of the exact block
       scheme (default `runner.default_block(N)`; every K runs the same one-pair process).
+    - `processes`: worker processes, one per core, each with its block of the realisations (None: one per
+      core on a CPU for a large run, else this process; `granular_jax.dsmc.processes`); 1 = this process.
+      Results are bit-identical whatever the choice.
     - `thermostat`: a `granular_jax.thermostats.Thermostat` (default white noise; docs/thermostats.md). With
       drag, each drive's T_s is calibrated where the programme first sets it (cached), and the result's
       calibration is the final drive's.
@@ -114,7 +119,8 @@ def run_programme(
     if not isinstance(programme, Programme):
         raise ProgrammeError("programme must be a granular_jax.programme.Programme")
     # the engine's construction checks alpha, dim, N, R, dtype and scheme (once: validate.check_settings)
-    runner = Runner(
+    runner = make_runner(
+        processes=processes,
         alpha=alpha,
         dim=dim,
         particles=particles,
@@ -130,7 +136,9 @@ def run_programme(
         candidates_per_step=candidates_per_step,
         thermostat=thermostat,
     )
-    cal, c, calibration_at = calibration_of(runner, calibration, calibration_realisations, calibration_tau)
+    cal, c, calibration_at = calibration_of(
+        runner, calibration, calibration_realisations, calibration_tau, processes=processes
+    )
     t_start = time.perf_counter()
     records = execute(programme, runner, c, calibration_at)
     wall = time.perf_counter() - t_start
@@ -143,7 +151,7 @@ def run_programme(
 
 
 @float64
-def calibration_of(runner, calibration=None, calibration_realisations=None, calibration_tau=None):
+def calibration_of(runner, calibration=None, calibration_realisations=None, calibration_tau=None, processes=None):
     """(cal, c, calibration_at) of a run on `runner`: the calibration record (None at alpha = 1 or with drag),
     c of T_s = c xi^(4/3), and with drag the function calibrating each drive's T_s (cached)."""
     from .calibration import realisations_for_run
@@ -163,7 +171,7 @@ def calibration_of(runner, calibration=None, calibration_realisations=None, cali
     if calibration_tau is not None:
         cal_kw["tau"] = calibration_tau
     r = runner
-    common = dict(dim=r.dim, particles=r.N, scheme=r.scheme, dtype=r.dtype, progress=r.progress)
+    common = dict(dim=r.dim, particles=r.N, scheme=r.scheme, dtype=r.dtype, progress=r.progress, processes=processes)
     if th.kind == "drag":  # no power law T_s(xi): a calibration per drive (T_s), made when the drive is set
         if calibration is not None:
             raise ProgrammeError("calibration cannot be given with drag (the engine calibrates each drive's T_s)")
