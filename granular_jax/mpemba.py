@@ -201,13 +201,13 @@ def _refine(eng, T1, y_hot, y_cold, t0, t1, iters=60):
 
 def _dsmc_runners(alpha, dim, particles, realisations, seed, dtype, progress):
     """The two ensembles (their construction checks alpha, dim, N, R, dtype once)."""
-    from .dsmc.runner import Runner
+    from .dsmc.processes import make_runner
 
     if isinstance(seed, bool) or int(seed) != seed or seed < 0:
         raise ProgrammeError(f"seed must be an integer >= 0, got {seed}")
 
     runners = [
-        Runner(
+        make_runner(
             alpha=alpha,
             dim=dim,
             particles=particles,

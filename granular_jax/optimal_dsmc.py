@@ -69,8 +69,8 @@ def confirm_with_dsmc(
     reach time against the calibration's a2_s, the curves and the settings."""
     from .dsmc import observables as obs
     from .dsmc.calibration import calibrate
+    from .dsmc.processes import make_runner
     from .dsmc.run import execute
-    from .dsmc.runner import Runner
 
     check_dsmc_options(particles=particles, realisations=realisations, seed=seed)
     wall = time.perf_counter()
@@ -84,7 +84,7 @@ def confirm_with_dsmc(
     # the final drive starts after the pieces (zero-length ones are no stage)
     starts = {"optimised": float(sum(d for _, d in result.schedule if d > 0)), "direct": 0.0}
     mk = dict(alpha=alpha, dim=dim, particles=particles, realisations=realisations, dtype=dtype, progress=progress)
-    runners = {k: Runner(seed=seed, **mk) for k in progs}
+    runners = {k: make_runner(seed=seed, **mk) for k in progs}
     R = runners["direct"].R
     cal = calibrate(alpha=alpha, dim=dim, particles=particles, dtype=runners["direct"].dtype, progress=progress)
     sonine = SonineEngine(alpha=alpha, dim=dim)
