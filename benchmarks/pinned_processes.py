@@ -1,19 +1,21 @@
-"""One process per core, each pinned to its core, against the default (one process, one device per core).
+"""The package's worker processes against one process with a device per core, and against independent pinned processes.
 
     python benchmarks/pinned_processes.py                 # d=2, alpha=0.3, N=1024, 1000 realisations, 3 rounds
     python benchmarks/pinned_processes.py --quick         # N=256, 64 realisations: seconds
 
 Why: a profile of the candidate loop (docs/performance.md, "Where the time goes") shows XLA:CPU
 splitting the step's gather and scatter (the two particles' rows of the (R, N, d + 1) state) into two
-parallel tasks on its intra-op thread pool, so half of every gather reads rows from the other core's
-cache; a process whose every thread is pinned to one core has no such split. This benchmark measures
-what that is worth, side by side and alternating: (a) the default, one process with one device per core
-(`granular_jax.use_all_cores()`), all realisations sharded over the devices; (b) one single-device process
-per core, pinned with `os.sched_setaffinity` before JAX starts, each running 1/P of the realisations
-(seed + k: a throughput measurement; for results, `first_realisation` gives each process its own block,
-docs/performance.md "Multi-host"). The processes compile and warm up first, then start their timed runs
-together; their rate is the sum of their accepted collisions over the longest timed wall.
-Linux only (`sched_setaffinity`).
+parallel tasks on its intra-op thread pool, shared by every device of a process, so the devices'
+loops interleave on both cores and read each other's caches; a process whose every thread is pinned to
+one core has no such split. Since issue 11 a large run therefore uses worker processes by default
+(`granular_jax.dsmc.processes`). Three configurations, side by side and alternating:
+(a) one process with one device per core (`--processes 1` after `granular_jax.use_all_cores()`), all
+realisations sharded over the devices; (b) the package's default, its pinned worker processes, one per
+core, each with its block of the realisations (results bit-identical to (a)); (c) independent
+single-device processes, one per core, pinned with `os.sched_setaffinity` before JAX starts, each running
+1/P of the realisations by itself (seed + k: a throughput measurement, the ideal (b) approaches).
+The processes compile and warm up first, then start their timed runs together; the rate of (c) is the
+sum of their accepted collisions over the longest timed wall. Linux only (`sched_setaffinity`).
 """
 
 from __future__ import annotations
@@ -24,6 +26,10 @@ import os
 import subprocess
 import sys
 import time
+
+IN_PROCESS = "one process, a device per core (--processes 1)"
+WORKERS = "worker processes (the default)"
+PINNED = "independent pinned processes"
 
 
 def _child(a):
@@ -38,6 +44,8 @@ def _child(a):
     if a.pin is None:
         granular_jax.use_all_cores()
     kw = dict(alpha=a.alpha, dim=a.dim, particles=a.particles, realisations=a.realisations, seed=a.seed)
+    # the package's worker processes, one per core (as its default for a large run), or this process only
+    kw["processes"] = len(os.sched_getaffinity(0)) if a.workers else 1
     bench(**kw, collisions=0.05, relax_collisions=0.05)  # compiles the loop and the sync
     print("ready", flush=True)
     sys.stdin.readline()
@@ -63,7 +71,7 @@ def _child(a):
     )
 
 
-def _launch(args, pin, realisations, seed):
+def _launch(args, pin, realisations, seed, workers=False):
     cmd = [
         sys.executable,
         os.path.abspath(__file__),
@@ -85,6 +93,8 @@ def _launch(args, pin, realisations, seed):
     ]
     if pin is not None:
         cmd += ["--pin", str(pin)]
+    if workers:
+        cmd += ["--workers"]
     env = dict(os.environ)
     if pin is not None:
         env["XLA_FLAGS"] = (env.get("XLA_FLAGS", "") + " --xla_force_host_platform_device_count=1").strip()
@@ -92,13 +102,13 @@ def _launch(args, pin, realisations, seed):
     return subprocess.Popen(cmd, stdin=subprocess.PIPE, stdout=subprocess.PIPE, text=True, env=env)
 
 
-def _round(args, cores, pinned):
+def _round(args, cores, config):
     """One configuration: returns (accepted/s, candidates/s, timed wall, a2 list)."""
-    if pinned:
+    if config == PINNED:
         share = [args.realisations // len(cores) + (k < args.realisations % len(cores)) for k in range(len(cores))]
         procs = [_launch(args, c, share[k], args.seed + k) for k, c in enumerate(cores)]
     else:
-        procs = [_launch(args, None, args.realisations, args.seed)]
+        procs = [_launch(args, None, args.realisations, args.seed, workers=config == WORKERS)]
     for p in procs:
         line = p.stdout.readline()
         if line.strip() != "ready":
@@ -132,6 +142,7 @@ def main(argv=None):
     p.add_argument("--json", action="store_true")
     p.add_argument("--child", action="store_true", help=argparse.SUPPRESS)
     p.add_argument("--pin", type=int, default=None, help=argparse.SUPPRESS)
+    p.add_argument("--workers", action="store_true", help=argparse.SUPPRESS)
     a = p.parse_args(argv)
     if a.child:
         return _child(a)
@@ -144,14 +155,14 @@ def main(argv=None):
     cores = sorted(os.sched_getaffinity(0))
     rows = []
     for k in range(a.rounds):
-        for pinned in (False, True):
+        for config in (IN_PROCESS, WORKERS, PINNED):
             load = os.getloadavg()[0]
-            acc, cand, wall, a2 = _round(a, cores, pinned)
+            acc, cand, wall, a2 = _round(a, cores, config)
             rows.append(
                 dict(
                     round=k,
-                    config="pinned processes" if pinned else "default (one process)",
-                    processes=len(cores) if pinned else 1,
+                    config=config,
+                    processes=1 if config == IN_PROCESS else len(cores),
                     accepted_per_s=acc,
                     candidates_per_s=cand,
                     timed_wall_s=wall,
@@ -168,7 +179,9 @@ def main(argv=None):
         alpha=a.alpha,
         rows=rows,
         best=best,
-        ratio_best=best["pinned processes"] / best["default (one process)"],
+        ratio_best=best[PINNED] / best[IN_PROCESS],
+        ratio_workers=best[WORKERS] / best[IN_PROCESS],
+        workers_of_pinned=best[WORKERS] / best[PINNED],
         date=time.strftime("%Y-%m-%d %H:%M UTC", time.gmtime()),
     )
     if a.json:
@@ -185,7 +198,10 @@ def main(argv=None):
             f"| {r['round']} | {r['config']} | {r['processes']} | {r['accepted_per_s']:.3g} | "
             f"{r['candidates_per_s']:.3g} | {r['timed_wall_s']:.2f} | {r['load']:.2f} |"
         )
-    print(f"best of {a.rounds}: pinned / default = {summary['ratio_best']:.2f}")
+    print(
+        f"best of {a.rounds}: workers / one process = {summary['ratio_workers']:.2f}, pinned / one process = "
+        f"{summary['ratio_best']:.2f}, workers / pinned = {summary['workers_of_pinned']:.2f}"
+    )
     return 0
 
 

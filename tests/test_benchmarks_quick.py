@@ -100,15 +100,16 @@ def test_frontier_quick(tmp_path):
 
 @pytest.mark.slow  # ~15 s of subprocesses: the default suite's 10-minute budget
 def test_pinned_processes_quick():
-    """Both configurations run, report positive rates, and the pinned one ran one process per core."""
+    """The three configurations run, report positive rates, and two ran one process per core."""
     import os
 
     if not hasattr(os, "sched_setaffinity"):
         pytest.skip("pinning needs Linux")
     out = json.loads(_run("pinned_processes.py", "--quick", "--json"))
     cores = len(os.sched_getaffinity(0))
-    assert {r["config"] for r in out["rows"]} == {"default (one process)", "pinned processes"}
+    one = "one process, a device per core (--processes 1)"
+    assert {r["config"] for r in out["rows"]} == {one, "worker processes (the default)", "independent pinned processes"}
     for r in out["rows"]:
         assert r["accepted_per_s"] > 0 and r["candidates_per_s"] > r["accepted_per_s"]
-        assert r["processes"] == (cores if r["config"] == "pinned processes" else 1)
+        assert r["processes"] == (1 if r["config"] == one else cores)
         assert all(-0.5 < a2 < 0.5 for a2 in r["a2"])
