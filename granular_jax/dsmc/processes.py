@@ -147,9 +147,9 @@ def _serve():
                 r = runners[rid] = Runner(**payload, devices=[device])
                 out = {k: getattr(r, k) for k in _STATIC}
                 out["devices"] = [f"{device} (process {os.getpid()}, core {cpu})"]
-            elif op == "del":
+            elif op == "del":  # no reply: the parent sends it on its way to the next call
                 runners.pop(rid, None)
-                out = None
+                continue
             else:
                 r = runners[rid]
                 name, args, kwargs = payload
@@ -206,6 +206,7 @@ class _Pool:
             p.stdout.close()
         self.next_id = 0
         self.lock = threading.Lock()
+        self.freed = []  # ids of ProcessRunners gone, to free in the workers before the next call
 
     def alive(self):
         return all(p.poll() is None for p in self.procs)
@@ -331,6 +332,10 @@ class ProcessRunner:
         """Send one message per worker, wait for every reply; per-worker results in order."""
         n = len(self.parts)
         sends, recvs = self.pool.sends[:n], self.pool.recvs[:n]
+        while self.pool.freed:  # (a runner's __del__ may run inside another's call: it only queues its id)
+            rid = self.pool.freed.pop()
+            for c in self.pool.sends:
+                c.send(("del", rid, None))
         for c, pl in zip(sends, payloads):
             c.send((op, self.id, pl))
         replies, pending = [None] * n, set(range(n))
@@ -450,16 +455,11 @@ class ProcessRunner:
         return int(sum(self._call("peak_rss"))), "worker processes' peak RSS (ru_maxrss), summed"
 
     def close(self):
-        """Free this run's state in the workers (the workers themselves stay for the next run)."""
-        if getattr(self, "pool", None) is not None and self.pool.alive():
-            try:
-                self._all("del", [None] * len(self.parts))
-            except (WorkerError, OSError, KeyboardInterrupt):
-                pass
+        """Free this run's state in the workers, at the pool's next call (the workers stay for the next run)."""
+        pool = getattr(self, "pool", None)
+        if pool is not None and getattr(self, "id", None) is not None:
+            pool.freed.append(self.id)
         self.pool = None
 
     def __del__(self):
-        try:
-            self.close()
-        except Exception:  # noqa: BLE001 - interpreter shutdown
-            pass
+        self.close()
