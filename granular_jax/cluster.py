@@ -44,6 +44,8 @@ def dask_client(address=None, n_workers=2):
     if address is None:
         # each worker is one single-threaded process: the workers fill the cores, no hint to give
         os.environ.setdefault("GRANULAR_JAX_CORES_HINT", "0")
+        # ... and each runs its DSMC in its own process (no worker processes of its own: cores x cores)
+        os.environ.setdefault("GRANULAR_JAX_PROCESSES", "1")
         cluster = LocalCluster(n_workers=n_workers, threads_per_worker=1, processes=True, dashboard_address=None)
     client = Client(address or cluster)
     try:

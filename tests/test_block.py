@@ -141,5 +141,6 @@ def test_block_with_groups_devices_and_realisation_counts_bit_identical():
 
 def test_default_block_and_bad_value():
     assert default_block(1024) == 8 and default_block(10_000) == 8 and default_block(256) == 1
+    assert default_block(1024, 3) == 1  # spheres: K = 1 (bit-identity across group sizes, runner.default_block)
     with pytest.raises(ValueError, match="candidates-per-step must be an integer >= 1"):
         Runner(alpha=0.3, dim=2, particles=8, realisations=2, candidates_per_step=0)

@@ -8,7 +8,7 @@ explicit masks rather than as a vmapped `while_loop`, whose batching rule would 
 Majorant: in a crossing stage (free cooling or heating to a temperature, with no synchronisation
 inside) g_max follows the realisation's own tracked T, rescaled by sqrt(T / T_adapt) whenever sqrt(T)
 has moved by 10% since the last adaptation (count `n_adapt`); the clock restarts at that candidate as
-for a raise. Elsewhere a synchronisation (every output) keeps g_max relative to sqrt(T).
+for a raise. Every synchronisation resets g_max to G_MAX0 sqrt(T) (the same in every realisation).
 
 A candidate with |g| > g_max is detected, g_max is raised to
 1.1 |g| *before* the candidate's acceptance test and time increment (accepted
@@ -305,8 +305,17 @@ def _cum_or(x, exclusive: bool = False):
     return jnp.stack(out, axis=1)
 
 
+_COLUMNS_UP_TO = 16  # the column form unrolls K (K - 1) / 2 comparisons: its compile time grows as K^2
+
+
 def _repeats(i, j):
     """(R, K) bool: pair k shares a particle with an earlier pair m < k of its block (i, j: (R, K) indices)."""
+    K = i.shape[1]
+    if K > _COLUMNS_UP_TO:  # one (R, K, K) comparison (compiles in ~1 s at any K; slower to run per candidate)
+        ij = jnp.stack([i, j], axis=-1)
+        same = (ij[:, :, None, :, None] == ij[:, None, :, None, :]).any(axis=(-1, -2))
+        kk = jnp.arange(K)
+        return jnp.any(same & (kk[None, :] < kk[:, None]), axis=-1)
     ic, jc = _columns(i), _columns(j)
     out = [jnp.zeros(i.shape[:1], bool)]
     for k in range(1, len(ic)):
@@ -455,26 +464,29 @@ def _synchronise(state: Ensemble, xi2, rate, t_sync, extra_var, cfg: Config):
         else:
             level = state.sig_base + extra_var
         v = thermostat.flush(state.vs[..., :d], state.vs[..., d], level, state.key, state.counter)
-    # Moments over the particles, one velocity component at a time: reductions along the minor axis of
-    # (R, N) arrays, which XLA:CPU vectorises (over (R, N, d) with d minor they cost ~3x as much)
-    comps = [v[..., k] for k in range(d)]
-    comps = [c - jnp.mean(c, axis=1, keepdims=True) for c in comps]  # centre-of-mass velocity removed
-    c2 = sum(c * c for c in comps)  # (R, N)
+    # Moments over the particles as reductions over axis 1 of (R, N, d), each output element's own loop
+    # over N: a realisation's sums are then the same whatever R. (Per-component reductions along the minor
+    # axis of (R, N) arrays were 2.5x faster but XLA:CPU vectorised them differently for different R at small N,
+    # which changed a realisation's last bits with the realisations beside it.)
+    v = v - jnp.mean(v, axis=1, keepdims=True)
+    c2 = jnp.sum(v * v, axis=-1)  # (R, N)
     m2 = jnp.mean(c2, axis=1)
     m4 = jnp.mean(c2 * c2, axis=1)
-    m6 = jnp.mean(c2 * c2 * c2, axis=1)
     T_int = m2 / d
     a2 = (d / (d + 2)) * m4 / (m2 * m2) - 1
-    # a3 from <c^6>/<c^6>_M = 1 + 3 a2 - a3 (observables.py, Eq. a3-def), <|v|^6>_M = d(d+2)(d+4) T^3
-    a3 = 1 + 3 * a2 - (d * d / ((d + 2) * (d + 4))) * m6 / (m2 * m2 * m2)
+    # a3 from <c^6>/<c^6>_M = 1 + 3 a2 - a3 (observables.py, Eq. a3-def), <|v|^6>_M = d(d+2)(d+4) T^3, on its own
+    # copy of v: sharing c2 with the lines above changed how XLA fuses them, and a2 in its last bits
+    cb = jnp.sum(jnp.square(jax.lax.optimization_barrier(v)), axis=-1)
+    mb2, mb4, mb6 = (jnp.mean(cb**k, axis=1) for k in (1, 2, 3))
+    a3 = 1 + 3 * ((d / (d + 2)) * mb4 / (mb2 * mb2) - 1) - (d * d / ((d + 2) * (d + 4))) * mb6 / (mb2 * mb2 * mb2)
     lam = 1 / jnp.sqrt(T_int)
-    comps = [c * lam[:, None] for c in comps]
+    v = v * lam[:, None, None]
     z = jnp.zeros((R,), T_int.dtype)
     t_new = (state.t - t_sync) / lam
     extra = {"since_kick": jnp.zeros((R,), jnp.int32)} if cfg.scheme == "kicks" else {}
     state = eqx_replace(
         state,
-        vs=jnp.stack(comps + [jnp.zeros((R, N), T_int.dtype)], axis=-1),
+        vs=jnp.concatenate([v, jnp.zeros((R, N, 1), v.dtype)], axis=-1),
         sig_base=z,
         t_base=z,  # both schemes: nothing is owed after the sync (kicks: also when the noise is off)
         t=t_new,
@@ -487,8 +499,8 @@ def _synchronise(state: Ensemble, xi2, rate, t_sync, extra_var, cfg: Config):
         counter=state.counter + 1,
         w=block_words(state.key, state.counter + 1, state.w.shape[1], d),
         gs2=z,
-        kin=jnp.sum(c2, axis=1) * (lam * lam),
-        mom=jnp.stack([jnp.sum(c, axis=1) for c in comps], axis=-1),
+        kin=jnp.sum(v * v, axis=(1, 2)),
+        mom=jnp.sum(v, axis=1),
         sig_sum=z,
         t_stop=z,
         T_adapt=jnp.ones((R,), T_int.dtype),  # the internal T after renormalising

@@ -37,6 +37,8 @@ import numpy as np
 
 __all__ = ["ProcessRunner", "default_processes", "make_runner", "shutdown", "MIN_WORK"]
 
+# Worker processes need per-core pinning and the SIGUSR1 stop request: Linux (elsewhere runs stay in-process)
+_SUPPORTED = hasattr(os, "sched_setaffinity") and hasattr(signal, "SIGUSR1")
 MIN_WORK = 1 << 17  # realisations x particles below which a run stays in this process (e.g. 128 x 1024)
 
 # Per-realisation state the engines read from a Runner after each call (concatenated over the workers).
@@ -191,6 +193,10 @@ class _Pool:
                 GRANULAR_JAX_CORES_HINT="0",
                 GRANULAR_JAX_PROCESSES="1",  # a worker never starts workers of its own
                 GRANULAR_JAX_WORKER_CPU="" if cpu is None else str(cpu),
+                JAX_PLATFORMS="cpu",
+                OPENBLAS_NUM_THREADS="1",  # threads started before the pinning stay where the parent's are
+                # the package as this process imports it (a notebook's sys.path.insert, a checkout)
+                PYTHONPATH=os.pathsep.join([_PACKAGE_ROOT] + [x for x in [os.environ.get("PYTHONPATH")] if x]),
             )
             p = subprocess.Popen(
                 [sys.executable, "-c", "from granular_jax.dsmc.processes import _serve; _serve()"],
@@ -224,6 +230,7 @@ class _Pool:
                 p.kill()
 
 
+_PACKAGE_ROOT = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
 _POOLS: dict[int, _Pool] = {}
 
 
@@ -234,6 +241,18 @@ def _pool(processes: int) -> _Pool:
             pool.close()
         pool = _POOLS[processes] = _Pool(processes)
     return pool
+
+
+def _discard(pool):
+    """A pool that may be out of step: stop its workers and forget it."""
+    for k, p in list(_POOLS.items()):
+        if p is pool:
+            del _POOLS[k]
+    for proc in pool.procs:
+        try:
+            proc.kill()
+        except OSError:
+            pass
 
 
 def shutdown():
@@ -252,6 +271,12 @@ def default_processes(realisations, particles, devices=None) -> int:
     """Worker processes a run uses by default: one per core on a CPU for a run of at least `MIN_WORK`
     particle-realisations with no explicit `devices`, else 1 (this process). `GRANULAR_JAX_PROCESSES`
     overrides (an integer >= 1)."""
+    if devices is not None or not _SUPPORTED:
+        return 1
+    import jax
+
+    if jax.default_backend() != "cpu":
+        return 1  # an accelerator runs every realisation in one group, in this process
     env = os.environ.get("GRANULAR_JAX_PROCESSES")
     if env:
         try:
@@ -261,14 +286,10 @@ def default_processes(realisations, particles, devices=None) -> int:
         if n < 1:
             raise ValueError(f"GRANULAR_JAX_PROCESSES must be an integer >= 1, got {env!r}")
         return max(1, min(n, int(realisations)))
-    if devices is not None or int(realisations) * int(particles) < MIN_WORK:
+    if int(realisations) * int(particles) < MIN_WORK:
         return 1
-    import jax
-
     from ..cores import available_cores
 
-    if jax.default_backend() != "cpu":
-        return 1  # an accelerator runs every realisation in one group, in this process
     return max(1, min(available_cores(), int(realisations) // 2))
 
 
@@ -281,6 +302,8 @@ def make_runner(*, processes=None, devices=None, **kw):
     n = default_processes(kw["realisations"], kw["particles"], devices) if processes is None else int(processes)
     if n > 1 and devices is not None:
         raise ValueError("devices and processes > 1 exclude each other: each worker process uses its own core")
+    if n > 1 and not _SUPPORTED:
+        raise ValueError("processes > 1 needs a POSIX system with os.sched_setaffinity and SIGUSR1 (Linux); use 1")
     if n <= 1:
         return Runner(devices=devices, **kw)
     return ProcessRunner(processes=n, **kw)
@@ -329,43 +352,36 @@ class ProcessRunner:
     # --- messaging
 
     def _all(self, op, payloads, bar=None):
-        """Send one message per worker, wait for every reply; per-worker results in order."""
+        """Send one message per worker, wait for every reply; per-worker results in order.
+
+        Ctrl-C while a call is in flight must not leave a message half sent or half read (the pool would be
+        out of step for every later run): a SIGINT handler of our own only notes it and asks every worker to
+        stop at its next chunk; KeyboardInterrupt is raised once all replies are in. Any other failure before
+        that (a dead worker, an error while sending) discards the pool, so the next run starts fresh ones."""
         n = len(self.parts)
-        sends, recvs = self.pool.sends[:n], self.pool.recvs[:n]
-        while self.pool.freed:  # (a runner's __del__ may run inside another's call: it only queues its id)
-            rid = self.pool.freed.pop()
-            for c in self.pool.sends:
-                c.send(("del", rid, None))
-        for c, pl in zip(sends, payloads):
-            c.send((op, self.id, pl))
-        replies, pending = [None] * n, set(range(n))
-        done_iter, shown = [0] * n, 0  # the bar shows the workers' mean loop iterations
-        interrupted = False
-        while pending:
-            try:
-                ready = wait([recvs[k] for k in pending], timeout=0.2)  # (wakes at once when one is ready)
-                for k in [k for k in pending if recvs[k] in ready]:
-                    try:
-                        msg = recvs[k].recv()
-                    except (EOFError, OSError):
-                        raise WorkerError("a DSMC worker process died (out of memory?); this run is lost") from None
-                    if msg[0] == "progress":
-                        done_iter[k] += msg[1]
-                        mean = sum(done_iter) // n
-                        if bar is not None and mean > shown:
-                            bar.update(mean - shown)
-                            shown = mean
-                        continue
-                    replies[k] = msg
-                    pending.discard(k)
-            except KeyboardInterrupt:  # Ctrl-C: every worker stops at its next chunk, as one process would
-                interrupted = True
-                for p in self.pool.procs[:n]:
-                    try:
-                        os.kill(p.pid, signal.SIGUSR1)
-                    except OSError:
-                        pass
+        pool = self.pool
+        note = {"interrupted": False}
+
+        def on_sigint(*_):
+            note["interrupted"] = True
+            for p in pool.procs[:n]:
+                try:
+                    os.kill(p.pid, signal.SIGUSR1)
+                except OSError:
+                    pass
+
+        main = threading.current_thread() is threading.main_thread()
+        previous = signal.signal(signal.SIGINT, on_sigint) if main else None
+        try:
+            replies = self._exchange(op, payloads, bar)
+        except BaseException:
+            _discard(pool)
+            raise
+        finally:
+            if main:
+                signal.signal(signal.SIGINT, previous)
         out = []
+        interrupted = note["interrupted"]
         for rep in replies:
             if rep[0] == "error":
                 raise _errors().get(rep[1], WorkerError)(rep[2])
@@ -380,6 +396,35 @@ class ProcessRunner:
         if interrupted:
             raise KeyboardInterrupt
         return out
+
+    def _exchange(self, op, payloads, bar):
+        n = len(self.parts)
+        sends, recvs = self.pool.sends[:n], self.pool.recvs[:n]
+        while self.pool.freed:  # (a runner's __del__ may run inside another's call: it only queues its id)
+            rid = self.pool.freed.pop()
+            for c in self.pool.sends:
+                c.send(("del", rid, None))
+        for c, pl in zip(sends, payloads):
+            c.send((op, self.id, pl))
+        replies, pending = [None] * n, set(range(n))
+        done_iter, shown = [0] * n, 0  # the bar shows the workers' mean loop iterations
+        while pending:
+            ready = wait([recvs[k] for k in pending], timeout=0.2)  # (wakes at once when one is ready)
+            for k in [k for k in pending if recvs[k] in ready]:
+                try:
+                    msg = recvs[k].recv()
+                except (EOFError, OSError):
+                    raise WorkerError("a DSMC worker process died (out of memory?); this run is lost") from None
+                if msg[0] == "progress":
+                    done_iter[k] += msg[1]
+                    mean = sum(done_iter) // n
+                    if bar is not None and mean > shown:
+                        bar.update(mean - shown)
+                        shown = mean
+                    continue
+                replies[k] = msg
+                pending.discard(k)
+        return replies
 
     def _split(self, x):
         """Per-worker pieces of an argument: an array over the realisations is cut into the workers' blocks."""

@@ -104,7 +104,7 @@ def run_programme(
       or a list of JAX devices to split the realisations over; `group_size`: realisations stepped
       together on a device (default sized to the cache). Per-realisation results are identical whatever
       the devices, the group size or the realisation count. `candidates_per_step`: K of the exact block
-      scheme (default `runner.default_block(N)`; every K runs the same one-pair process).
+      scheme (default `runner.default_block(N, dim)`; every K runs the same one-pair process).
     - `processes`: worker processes, one per core, each with its block of the realisations (None: one per
       core on a CPU for a large run, else this process; `granular_jax.dsmc.processes`); 1 = this process.
       Results are bit-identical whatever the choice.

@@ -71,7 +71,7 @@ class Runner:
         the devices, the group size or the number of realisations beside it. `adapt_majorant`: in a
         stage that ends at a temperature crossing, g_max follows each realisation's own T (default; False
         keeps it fixed until the next synchronisation). `candidates_per_step`: K, the block of candidates
-        each realisation draws per loop iteration (default `default_block(N)`); every K gives the same
+        each realisation draws per loop iteration (default `default_block(N, d)`); every K gives the same
         candidate sequence and outcomes as K = 1 (engine._step). `thermostat`: a `Thermostat` (default white
         noise; "drag" and "gaussian" need scheme "lazy"); `set_drive` then takes its drive parameter."""
         # the engine's construction is where its parameters are checked, once, and converted
@@ -107,7 +107,7 @@ class Runner:
         )
         self._setup_devices(devices)
         self._setup_groups(group_size)
-        K = default_block(self.N) if candidates_per_step is None else candidates_per_step
+        K = default_block(self.N, self.dim) if candidates_per_step is None else candidates_per_step
         if isinstance(K, bool) or int(K) != K or K < 1:
             raise ValueError(f"candidates-per-step must be an integer >= 1, got {K}")
         self.block = int(K)
@@ -145,11 +145,13 @@ class Runner:
             group_size = default_group_size(self.N, self.dim, self.np_dtype, self.devices[0].platform)
         if isinstance(group_size, bool) or int(group_size) != group_size or group_size < 1:
             raise ValueError(f"group-size must be an integer >= 1 (realisations stepped together), got {group_size}")
-        self.groups = -(-per_device // min(int(group_size), per_device))  # groups per device
-        # as even as possible (the least padding), and never a single realisation: XLA:CPU compiles one-lane
-        # arrays to scalar code that rounds differently (FMA contraction), so a realisation alone in its group
-        # (R = 1, or group size 1 at K = 1) would not be bit-identical to itself among others
-        self.group_size = max(2, -(-per_device // self.groups))
+        # Never fewer than _MIN_LANES realisations in a group (idle padding): XLA:CPU compiles small arrays to
+        # other code (scalar or narrower vector loops) whose rounding differs (FMA contraction), so a
+        # realisation in a small group was not bit-identical to itself in a large one (R = 1 at d = 3, K = 1;
+        # groups of <= 16 at d = 3, K = 8); groups as even as possible otherwise (the least padding)
+        size = max(_MIN_LANES, min(int(group_size), per_device))
+        self.groups = max(1, -(-per_device // size))  # groups per device
+        self.group_size = max(_MIN_LANES, -(-per_device // self.groups))
         self.Rp = ndev * self.groups * self.group_size  # realisations in the state, idle padding included
 
     def _pad(self, x):
@@ -422,15 +424,19 @@ def default_group_size(N, dim, dtype, platform="cpu") -> int:
 
 
 _MIN_GROUP = 64
+_MIN_LANES = 32  # realisations per group at least, idle padding included (bit-identity: _setup_groups)
 
 
-def default_block(N) -> int:
-    """Candidates per loop iteration K for N particles: 8 at N >= 512 (mean prefix 7.7 at N = 1024), else 1.
+def default_block(N, dim=2) -> int:
+    """Candidates per loop iteration K for N particles: 8 at N >= 512 for disks (mean prefix 7.7 at N = 1024),
+    else 1. Spheres: 1, because at d = 3 and K > 1 XLA:CPU compiles the step into shape-dependent fusions whose
+    rounding differs with the group size, so a realisation's last bits would depend on the realisations beside
+    it (found in review, 2026-12-16; K = 1 is bit-identical, tests/test_sharding.py).
 
     Measured (docs/performance.md): K = 8 is 1.65x K = 1 at N = 10^4 with 32 realisations per device and
     neutral at N = 1024 with ~170 per group; at N = 256 no K > 1 was faster than K = 1 (a repeat among K
     pairs, chance ~2K^2/N, cuts blocks short), and K = 1 compiles a smaller loop."""
-    return 8 if N >= 512 else 1
+    return 8 if N >= 512 and dim == 2 else 1
 
 
 def time_per_candidate(g_max, N, d):
