@@ -100,3 +100,26 @@ def test_default_processes_and_refusals(monkeypatch):
     with pytest.raises(ValueError, match="devices and processes"):
         make_runner(processes=2, devices=ONE, realisations=4, **KW)
     assert isinstance(make_runner(processes=1, realisations=4, **KW), Runner)
+
+
+@pytest.mark.parametrize("dim,N", [(3, 64), (2, 64)])
+def test_default_block_bit_identical_over_workers_and_realisation_counts(dim, N):
+    # at the default K (spheres K = 1, disks K = 8 from N = 512): one device, two workers, and the same
+    # realisations among more, with a synchronisation between (its moments must not depend on R either)
+    def go(r):
+        r.init_velocities("maxwellian", T=1.0)
+        r.set_drive(1.0)
+        r.start_stage()
+        T = []
+        for k in (1, 2):
+            r.run_until(0.2 * k)
+            T.append(r.sync(0.2 * k)["T"])
+        return np.array(T), r.velocities()
+
+    kw = dict(alpha=0.3, dim=dim, particles=N, realisations=40, seed=2, progress=False)
+    (a, va), (b, vb) = go(Runner(devices=ONE, **kw)), go(ProcessRunner(processes=2, **kw))
+    c, vc = go(Runner(devices=ONE, **{**kw, "realisations": 70}))
+    np.testing.assert_array_equal(a, b)
+    np.testing.assert_array_equal(va, vb)
+    np.testing.assert_array_equal(a, c[:, :40])
+    np.testing.assert_array_equal(va, vc[:40])

@@ -69,7 +69,7 @@ def test_two_devices_bit_identical_per_realisation(scheme):
         for k in ("T", "a2", "s", "gs2"):
             np.testing.assert_array_equal(a[k], b[k])
     np.testing.assert_array_equal(r1.velocities(), r2.velocities())
-    np.testing.assert_array_equal(np.asarray(r1.state.n_cand), np.asarray(r2.state.n_cand))
+    np.testing.assert_array_equal(np.asarray(r1.state.n_cand)[: r1.R], np.asarray(r2.state.n_cand)[: r2.R])
     assert r1.majorant_violations() == r2.majorant_violations()
 
 
