@@ -124,18 +124,19 @@ def test_float32_clock_is_k_times_dt_after_many_candidates():
     r = Runner(alpha=0.3, dim=2, particles=N, realisations=R, seed=3, progress=False, chunk=100000)
     r.init_velocities("maxwellian", T=1.0)
     dt = time_per_candidate(np.float32(G), N, 2)
+    Rp = r.Rp  # the state's rows, idle padding included
     r.state = engine.eqx_replace(
         r.state,
-        g_max=jnp.full((R,), G, jnp.float32),
-        t=jnp.full((R,), dt, jnp.float32),
-        t_ref=jnp.zeros((R,), jnp.float32),
-        k_cand=jnp.ones((R,), jnp.int32),
+        g_max=jnp.full((Rp,), G, jnp.float32),
+        t=jnp.full((Rp,), dt, jnp.float32),
+        t_ref=jnp.zeros((Rp,), jnp.float32),
+        k_cand=jnp.ones((Rp,), jnp.int32),
     )
     r.set_drive(0.0)
     r.start_stage()
     r.run_until(3e5 * dt)
     assert r.state.t.dtype == jnp.float32
     assert np.all(np.asarray(r.state.n_viol) == 0)
-    k = np.asarray(r.state.n_cand) + 1  # the next candidate's index
+    k = np.asarray(r.state.n_cand)[:R] + 1  # the next candidate's index (real realisations, not the padding)
     assert np.all(k > 2.5e5)
-    np.testing.assert_allclose(np.asarray(r.state.t, float), k * dt, rtol=1e-7)
+    np.testing.assert_allclose(np.asarray(r.state.t, float)[:R], k * dt, rtol=1e-7)

@@ -84,7 +84,8 @@ def test_fit_b_method_log_slope_reports_the_log_slope_as_B(runs, capsys):
     capsys.readouterr()
     # a2_s not given: the log-slope's default, the calibration's (the ODE fit beside it uses it too, so the
     # ODE part is the fit test_fit_b_pools_runs_and_fixes_a2s_to_the_calibration compiled)
-    assert main(["fit-b", "--from", str(runs[0]), "--method", "log-slope", "--bootstrap", "20", "--json"]) == 0
+    # seed 3: at these sizes (calibration of 32 realisations) seed 2 has fewer than 3 points above the cut
+    assert main(["fit-b", "--from", str(runs[1]), "--method", "log-slope", "--bootstrap", "20", "--json"]) == 0
     d = json.loads(capsys.readouterr().out)
     for k in (*KEYS, "error_method", "B_err_jacobian", "B_exponential", "a2_steady_fixed", "B_eqB", "B_gmt12"):
         assert k in d, k  # every key of --method ode is still there
@@ -92,7 +93,7 @@ def test_fit_b_method_log_slope_reports_the_log_slope_as_B(runs, capsys):
     assert d["method"] == "log-slope" and d["a2_steady_source"] == "calibration"
     assert d["a2_steady_used"] == cal["a2_steady"] == d["log_slope"]["a2_steady"]
     # B, B_err are the log-slope's: the estimator itself on the run's decay (same a2_s, window, resamples, seed)
-    dec = kurtosis_decay(runs[0])
+    dec = kurtosis_decay(runs[1])
     ls = log_slope_B(
         dec.tau,
         dec.a2,
