@@ -148,7 +148,8 @@ class Runner:
         # Never fewer than _MIN_LANES realisations in a group (idle padding): XLA:CPU compiles small arrays to
         # other code (scalar or narrower vector loops) whose rounding differs (FMA contraction), so a
         # realisation in a small group was not bit-identical to itself in a large one (R = 1 at d = 3, K = 1;
-        # groups of <= 16 at d = 3, K = 8); groups as even as possible otherwise (the least padding)
+        # groups of <= 16 at d = 3, K = 8, which larger groups do not cure: spheres default to K = 1, default_block);
+        # groups as even as possible otherwise (the least padding)
         size = max(_MIN_LANES, min(int(group_size), per_device))
         self.groups = max(1, -(-per_device // size))  # groups per device
         self.group_size = max(_MIN_LANES, -(-per_device // self.groups))
