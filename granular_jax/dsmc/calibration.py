@@ -204,9 +204,10 @@ def calibrate(
         scheme=scheme,
         dtype=dtype,
         seed=CALIBRATION_SEED,
-        version=5,
+        version=6,
         **p,
-    )  # 5: majorant reset to G_MAX0 at every sync, new collision arithmetic (4: padded groups, majorant follows T)
+    )  # 6: the sync in blocks of 16 realisations (its rounding); 5: majorant reset to G_MAX0 at every sync, new
+    # collision arithmetic (4: padded groups, majorant follows T)
     if th.kind != "white":  # (white keeps its cache keys)
         settings.update(th.settings())
         if th.kind == "drag":

@@ -453,9 +453,7 @@ def _synchronise(state: Ensemble, xi2, rate, t_sync, extra_var, cfg: Config):
     d = d1 - 1
     if cfg.thermostat == "drag":  # every particle brought from its last touch to t_sync (Ornstein-Uhlenbeck)
         x2 = xi2 if cfg.noise else jnp.zeros_like(xi2)
-        v = thermostat.flush_drag(
-            state.vs[..., :d], state.vs[..., d], t_sync, x2, rate, extra_var, state.key, state.counter
-        )
+        rows = (state.vs, t_sync, x2, rate, extra_var, state.key, state.counter)
     else:
         if cfg.noise:
             # "kicks": the noise owed since the last kick is applied here, at this stage's xi (the drive may
@@ -463,30 +461,14 @@ def _synchronise(state: Ensemble, xi2, rate, t_sync, extra_var, cfg: Config):
             level = thermostat.level_owed(state, xi2, t_sync) + extra_var
         else:
             level = state.sig_base + extra_var
-        v = thermostat.flush(state.vs[..., :d], state.vs[..., d], level, state.key, state.counter)
-    # Moments over the particles as reductions over axis 1 of (R, N, d), each output element's own loop
-    # over N: a realisation's sums are then the same whatever R. (Per-component reductions along the minor
-    # axis of (R, N) arrays were 2.5x faster but XLA:CPU vectorised them differently for different R at small N,
-    # which changed a realisation's last bits with the realisations beside it.)
-    v = v - jnp.mean(v, axis=1, keepdims=True)
-    c2 = jnp.sum(v * v, axis=-1)  # (R, N)
-    m2 = jnp.mean(c2, axis=1)
-    m4 = jnp.mean(c2 * c2, axis=1)
-    T_int = m2 / d
-    a2 = (d / (d + 2)) * m4 / (m2 * m2) - 1
-    # a3 from <c^6>/<c^6>_M = 1 + 3 a2 - a3 (observables.py, Eq. a3-def), <|v|^6>_M = d(d+2)(d+4) T^3, on its own
-    # copy of v: sharing c2 with the lines above changed how XLA fuses them, and a2 in its last bits
-    cb = jnp.sum(jnp.square(jax.lax.optimization_barrier(v)), axis=-1)
-    mb2, mb4, mb6 = (jnp.mean(cb**k, axis=1) for k in (1, 2, 3))
-    a3 = 1 + 3 * ((d / (d + 2)) * mb4 / (mb2 * mb2) - 1) - (d * d / ((d + 2) * (d + 4))) * mb6 / (mb2 * mb2 * mb2)
-    lam = 1 / jnp.sqrt(T_int)
-    v = v * lam[:, None, None]
+        rows = (state.vs, level, state.key, state.counter)
+    vs, T_int, a2, a3, lam, kin, mom = _in_blocks(functools.partial(_sync_rows, drag=cfg.thermostat == "drag"), rows)
     z = jnp.zeros((R,), T_int.dtype)
     t_new = (state.t - t_sync) / lam
     extra = {"since_kick": jnp.zeros((R,), jnp.int32)} if cfg.scheme == "kicks" else {}
     state = eqx_replace(
         state,
-        vs=jnp.concatenate([v, jnp.zeros((R, N, 1), v.dtype)], axis=-1),
+        vs=vs,
         sig_base=z,
         t_base=z,  # both schemes: nothing is owed after the sync (kicks: also when the noise is off)
         t=t_new,
@@ -499,14 +481,80 @@ def _synchronise(state: Ensemble, xi2, rate, t_sync, extra_var, cfg: Config):
         counter=state.counter + 1,
         w=block_words(state.key, state.counter + 1, state.w.shape[1], d),
         gs2=z,
-        kin=jnp.sum(v * v, axis=(1, 2)),
-        mom=jnp.sum(v, axis=1),
+        kin=kin,
+        mom=mom,
         sig_sum=z,
         t_stop=z,
         T_adapt=jnp.ones((R,), T_int.dtype),  # the internal T after renormalising
         **extra,
     )
     return _check_counter(state, counter0), lam, T_int, a2, a3
+
+
+_SYNC_ROWS = 16  # realisations per block of the synchronisation (below)
+
+
+def _in_blocks(f, rows):
+    """f applied to blocks of _SYNC_ROWS realisations (rows: arrays with leading axis R), results stacked.
+
+    Every block has the same shape, whatever R, and runs as the body of one loop: XLA:CPU compiles the
+    moments' reductions to shape-dependent code (at small N it vectorised them across realisations for
+    some R and not others), so a realisation's bits would depend on R. R not a multiple of the block: the
+    last block overlaps the one before (its rows are computed twice, identically); R below it: padded
+    with copies of the last realisation. At least two trips, so the loop is never inlined.
+    """
+    R = rows[0].shape[0]
+    B = _SYNC_ROWS
+    if R < B:
+        rows = tuple(jnp.concatenate([x, jnp.repeat(x[-1:], B - R, axis=0)]) for x in rows)
+    Rb = max(R, B)
+    nb = max(2, -(-Rb // B))
+    shapes = jax.eval_shape(f, *(jax.ShapeDtypeStruct((B,) + x.shape[1:], x.dtype) for x in rows))
+    out0 = tuple(jnp.zeros((Rb,) + o.shape[1:], o.dtype) for o in shapes)
+
+    def body(k, out):
+        start = jnp.minimum(k * B, Rb - B)
+        blk = f(*(jax.lax.dynamic_slice_in_dim(x, start, B) for x in rows))
+        return tuple(jax.lax.dynamic_update_slice_in_dim(o, b, start, 0) for o, b in zip(out, blk))
+
+    out = jax.lax.fori_loop(0, nb, body, out0)
+    return tuple(o[:R] for o in out) if R < B else out
+
+
+def _sync_rows(vs, *args, drag: bool):
+    """One block's synchronisation: every particle's owed noise applied (drag: its Ornstein-Uhlenbeck
+    transition), the centre-of-mass velocity removed, the moments taken and the velocities renormalised
+    to internal T = 1. Returns (vs, T_int, a2, a3, lam, kin, mom)."""
+    B, N, d1 = vs.shape
+    d = d1 - 1
+    if drag:
+        t_sync, x2, rate, extra_var, key, counter = args
+        v = thermostat.flush_drag(vs[..., :d], vs[..., d], t_sync, x2, rate, extra_var, key, counter)
+    else:
+        level, key, counter = args
+        owed = jnp.any(level[:, None] > vs[..., d])
+        # no noise owed anywhere in the block (free cooling): no normals to draw (v + 0 z is v)
+        v = jax.lax.cond(
+            owed, lambda: thermostat.flush(vs[..., :d], vs[..., d], level, key, counter), lambda: vs[..., :d]
+        )
+    # Moments one velocity component at a time: reductions along the minor axis of (B, N) arrays, which
+    # XLA:CPU vectorises (over (B, N, d) with d minor they cost ~3x as much)
+    comps = [v[..., k] for k in range(d)]
+    comps = [c - jnp.mean(c, axis=1, keepdims=True) for c in comps]  # centre-of-mass velocity removed
+    c2 = sum(c * c for c in comps)  # (B, N)
+    m2 = jnp.mean(c2, axis=1)
+    m4 = jnp.mean(c2 * c2, axis=1)
+    m6 = jnp.mean(c2 * c2 * c2, axis=1)
+    T_int = m2 / d
+    a2 = (d / (d + 2)) * m4 / (m2 * m2) - 1
+    # a3 from <c^6>/<c^6>_M = 1 + 3 a2 - a3 (observables.py, Eq. a3-def), <|v|^6>_M = d(d+2)(d+4) T^3
+    a3 = 1 + 3 * a2 - (d * d / ((d + 2) * (d + 4))) * m6 / (m2 * m2 * m2)
+    lam = 1 / jnp.sqrt(T_int)
+    comps = [c * lam[:, None] for c in comps]
+    vs = jnp.stack(comps + [jnp.zeros((B, N), v.dtype)], axis=-1)
+    kin = jnp.sum(c2, axis=1) * (lam * lam)
+    mom = jnp.stack([jnp.sum(c, axis=1) for c in comps], axis=-1)
+    return vs, T_int, a2, a3, lam, kin, mom
 
 
 @functools.lru_cache(maxsize=None)
