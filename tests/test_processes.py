@@ -57,13 +57,38 @@ def test_run_programme_with_workers_equals_one_process():
 
 def test_worker_errors_come_back_typed_and_the_runner_goes_on():
     pool = ProcessRunner(processes=2, realisations=4, **KW)
-    with pytest.raises(ValueError, match="saved velocities have shape"):
-        pool.init_velocities(velocities=np.zeros((4, 5, 2)))
+    with pytest.raises(ValueError, match=r"saved velocities have shape \(4, 5, 2\), expected \(4, 32, 2\)"):
+        pool.init_velocities(velocities=np.zeros((4, 5, 2)))  # the run's shapes, not a worker's block's
     pool.init_velocities("maxwellian", T=1.0)  # the workers are still there
     pool.set_drive(1.0)
     pool.start_stage()
+    with pytest.raises(ValueError, match="run_until's argument 1 has 3 entries along its first axis; expected 4"):
+        pool.run_until(np.full(3, 0.1))
+    pool.run_until(jax.numpy.full(4, 0.05))  # a JAX array over the realisations is split like a NumPy one
     pool.run_until(0.1)
     assert pool.sync(0.1)["T"].shape == (4,)
+
+
+def test_second_ctrl_c_kills_the_workers_at_once():
+    from granular_jax.dsmc import processes
+
+    # chunks of 10^7 iterations: the first Ctrl-C's stop (at the next chunk) cannot come before the second
+    pool = ProcessRunner(processes=2, realisations=4, **{**KW, "chunk": 10**7})
+    pool.init_velocities("maxwellian", T=1.0)
+    pool.set_drive(1.0)
+    pool.start_stage()
+    pool.run_until(0.01)
+    procs = list(pool.pool.procs)
+    threading.Timer(1.0, _thread.interrupt_main).start()
+    threading.Timer(1.5, _thread.interrupt_main).start()
+    with pytest.raises(KeyboardInterrupt):
+        pool.run_until(1e9)
+    for p in procs:  # the pool was discarded and its workers killed
+        assert p.wait(timeout=10) is not None
+    assert all(p is not pool.pool for p in processes._POOLS.values())
+    fresh = ProcessRunner(processes=2, realisations=4, **KW)  # the next run starts new workers
+    fresh.init_velocities("maxwellian", T=1.0)
+    assert fresh.counts() == (0, 0)
 
 
 def test_ctrl_c_stops_every_worker_and_raises():
@@ -123,3 +148,25 @@ def test_default_block_bit_identical_over_workers_and_realisation_counts(dim, N)
     np.testing.assert_array_equal(va, vb)
     np.testing.assert_array_equal(a, c[:, :40])
     np.testing.assert_array_equal(va, vc[:40])
+
+
+def test_a_run_on_explicit_devices_calibrates_on_them(monkeypatch, tmp_path):
+    # GRANULAR_JAX_PROCESSES=2 makes worker processes the automatic choice even for this small run; a run given
+    # devices= must not start them, neither for itself nor for its calibration
+    from granular_jax.dsmc import calibration
+
+    monkeypatch.setenv("GRANULAR_JAX_PROCESSES", "2")
+    monkeypatch.setenv("GRANULAR_JAX_CACHE", str(tmp_path))
+    made = []
+    real = calibration.make_runner
+
+    def spy(**kw):
+        r = real(**kw)
+        made.append(type(r).__name__)
+        return r
+
+    monkeypatch.setattr(calibration, "make_runner", spy)
+    p = Programme(SteadyState(T_s=1.0, relax_tau=0.1), (Stage(Drive(0.5), Duration(tau=0.2), outputs=(0.1, 0.2)),))
+    kw = dict(alpha=0.3, dim=2, particles=16, realisations=4, progress=False, n_boot=5)
+    run_programme(p, devices=ONE, calibration_realisations=4, calibration_tau=0.5, **kw)
+    assert made == ["Runner"]

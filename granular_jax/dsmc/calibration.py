@@ -176,6 +176,7 @@ def calibrate(
     thermostat=None,
     T_s=None,
     processes=None,
+    devices=None,
 ) -> Calibration:
     """Measure c (T_s = c xi^(4/3)) and a2_s for these settings; cached per settings.
 
@@ -185,8 +186,8 @@ def calibrate(
     `thermostat_theory.drive_for(T_s)`, used as T_s^DSMC(xi) = c T_s^Sonine(xi) near that T_s.
 
     `at_least`: a cached calibration of the same settings with more realisations serves too (the run
-    only needs its error to be small enough). `processes`: as `run_programme`'s (not part of the cache key:
-    results are identical whatever it is). Returns a `Calibration` (c, c_err, a2_steady, a2_steady_err,
+    only needs its error to be small enough). `processes`, `devices`: as `run_programme`'s (not part of the
+    cache key: results are identical whatever they are). Returns a `Calibration` (c, c_err, a2_steady, a2_steady_err,
     settings); the caches hold its JSON form.
     """
     alpha = float(alpha)
@@ -233,6 +234,7 @@ def calibrate(
             pass
     runner = make_runner(
         processes=processes,
+        devices=devices,
         alpha=alpha,
         dim=dim,
         particles=particles,

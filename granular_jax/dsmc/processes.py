@@ -363,6 +363,8 @@ class ProcessRunner:
         note = {"interrupted": False}
 
         def on_sigint(*_):
+            if note["interrupted"]:  # a second Ctrl-C: stop now (the workers are killed, their state is lost)
+                raise KeyboardInterrupt
             note["interrupted"] = True
             for p in pool.procs[:n]:
                 try:
@@ -426,16 +428,24 @@ class ProcessRunner:
                 pending.discard(k)
         return replies
 
-    def _split(self, x):
-        """Per-worker pieces of an argument: an array over the realisations is cut into the workers' blocks."""
-        a = np.asarray(x) if isinstance(x, (np.ndarray, list, tuple)) else None
-        if a is not None and a.ndim >= 1 and a.shape[0] == self.R:
-            return [a[f : f + n] for f, n in self.parts]
-        return [x] * len(self.parts)
+    def _split(self, x, what):
+        """Per-worker pieces of an argument: an array over the realisations (NumPy, JAX, a list) is cut into the
+        workers' blocks; a scalar goes to every worker. An array of another length is refused here, in the
+        run's terms (a worker would name its own block's size)."""
+        array_like = isinstance(x, (np.ndarray, list, tuple)) or (hasattr(x, "shape") and hasattr(x, "__array__"))
+        a = np.asarray(x) if array_like else None
+        if a is None or a.ndim == 0 or (a.shape[0] == 1 and self.R != 1):  # (shape (1,): broadcast, as Runner)
+            return [x] * len(self.parts)
+        if a.shape[0] != self.R:
+            raise ValueError(
+                f"{what} has {a.shape[0]} entries along its first axis; expected {self.R} (one per realisation) "
+                "or a scalar"
+            )
+        return [a[f : f + n] for f, n in self.parts]
 
     def _call(self, name, *args, bar=None, **kwargs):
-        pieces = [self._split(a) for a in args]
-        kpieces = {k: self._split(v) for k, v in kwargs.items()}
+        pieces = [self._split(a, f"{name}'s argument {k + 1}") for k, a in enumerate(args)]
+        kpieces = {k: self._split(v, f"{name}'s {k}") for k, v in kwargs.items()}
         payloads = [
             (name, tuple(p[w] for p in pieces), {k: v[w] for k, v in kpieces.items()}) for w in range(len(self.parts))
         ]
@@ -452,6 +462,8 @@ class ProcessRunner:
     # --- the Runner interface the engines use
 
     def init_velocities(self, kind="maxwellian", T=1.0, a2=0.0, velocities=None):
+        if velocities is not None and np.shape(velocities) != (self.R, self.N, self.dim):  # (the run's, not a block's)
+            raise ValueError(f"saved velocities have shape {np.shape(velocities)}, expected {(self.R, self.N, self.dim)}")
         self._call("init_velocities", kind, T, a2, velocities=velocities)
 
     def set_drive(self, x):

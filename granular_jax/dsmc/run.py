@@ -137,7 +137,7 @@ def run_programme(
         thermostat=thermostat,
     )
     cal, c, calibration_at = calibration_of(
-        runner, calibration, calibration_realisations, calibration_tau, processes=processes
+        runner, calibration, calibration_realisations, calibration_tau, processes=processes, devices=devices
     )
     t_start = time.perf_counter()
     records = execute(programme, runner, c, calibration_at)
@@ -151,9 +151,12 @@ def run_programme(
 
 
 @float64
-def calibration_of(runner, calibration=None, calibration_realisations=None, calibration_tau=None, processes=None):
+def calibration_of(
+    runner, calibration=None, calibration_realisations=None, calibration_tau=None, processes=None, devices=None
+):
     """(cal, c, calibration_at) of a run on `runner`: the calibration record (None at alpha = 1 or with drag),
-    c of T_s = c xi^(4/3), and with drag the function calibrating each drive's T_s (cached)."""
+    c of T_s = c xi^(4/3), and with drag the function calibrating each drive's T_s (cached). `processes`,
+    `devices`: the run's (a run on explicit devices calibrates on them, not in worker processes)."""
     from .calibration import realisations_for_run
 
     th = runner.thermostat
@@ -171,7 +174,9 @@ def calibration_of(runner, calibration=None, calibration_realisations=None, cali
     if calibration_tau is not None:
         cal_kw["tau"] = calibration_tau
     r = runner
-    common = dict(dim=r.dim, particles=r.N, scheme=r.scheme, dtype=r.dtype, progress=r.progress, processes=processes)
+    common = dict(
+        dim=r.dim, particles=r.N, scheme=r.scheme, dtype=r.dtype, progress=r.progress, processes=processes, devices=devices
+    )
     if th.kind == "drag":  # no power law T_s(xi): a calibration per drive (T_s), made when the drive is set
         if calibration is not None:
             raise ProgrammeError("calibration cannot be given with drag (the engine calibrates each drive's T_s)")
