@@ -198,6 +198,8 @@ class DSMCEngine(Engine):
             raise ProgrammeError(f"unknown action {action!r}")
 
     def interrupt(self, rec):
+        if getattr(self.runner, "lost", None):  # a second Ctrl-C killed the worker processes: nothing to keep
+            return False
         self.runner.interrupted = True  # the state is now between outputs: not saved as a state (io.save_run)
         return True
 

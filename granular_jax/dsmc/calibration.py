@@ -118,7 +118,7 @@ def steady_series(r: Runner, *, tau, relax_tau, dtau, T_s=None, with_a3=False):
                 bar.update(1)
     except KeyboardInterrupt:
         # keep the outputs already taken (r.interrupted tells the caller); with none there is nothing to keep
-        if not Ts:
+        if not Ts or getattr(r, "lost", None):  # (lost: a second Ctrl-C killed the workers)
             raise
         r.interrupted = True
     finally:

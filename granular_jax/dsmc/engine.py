@@ -450,7 +450,6 @@ def _synchronise(state: Ensemble, xi2, rate, t_sync, extra_var, cfg: Config):
     """
     counter0 = state.counter
     R, N, d1 = state.vs.shape
-    d = d1 - 1
     if cfg.thermostat == "drag":  # every particle brought from its last touch to t_sync (Ornstein-Uhlenbeck)
         x2 = xi2 if cfg.noise else jnp.zeros_like(xi2)
         rows = (state.vs, t_sync, x2, rate, extra_var, state.key, state.counter)
@@ -462,7 +461,12 @@ def _synchronise(state: Ensemble, xi2, rate, t_sync, extra_var, cfg: Config):
         else:
             level = state.sig_base + extra_var
         rows = (state.vs, level, state.key, state.counter)
-    vs, T_int, a2, a3, lam, kin, mom = _in_blocks(functools.partial(_sync_rows, drag=cfg.thermostat == "drag"), rows)
+    f = functools.partial(_sync_rows, drag=cfg.thermostat == "drag")
+    # CPU: in blocks of one shape (bit-identity whatever R); elsewhere (a GPU runs every realisation in one
+    # group) all rows at once: a loop of R / B sequential trips would cost a device step each
+    vs, T_int, a2, a3, lam, kin, mom = jax.lax.platform_dependent(
+        *rows, cpu=lambda *x: _in_blocks(f, x, _sync_rows_per_block(N)), default=f
+    )
     z = jnp.zeros((R,), T_int.dtype)
     t_new = (state.t - t_sync) / lam
     extra = {"since_kick": jnp.zeros((R,), jnp.int32)} if cfg.scheme == "kicks" else {}
@@ -479,7 +483,7 @@ def _synchronise(state: Ensemble, xi2, rate, t_sync, extra_var, cfg: Config):
         # instead would leave it 2x too small after a Gaussian kick to 4 T (every candidate a violation).
         g_max=jnp.full((R,), G_MAX0, T_int.dtype),
         counter=state.counter + 1,
-        w=block_words(state.key, state.counter + 1, state.w.shape[1], d),
+        w=block_words(state.key, state.counter + 1, state.w.shape[1], d1 - 1),
         gs2=z,
         kin=kin,
         mom=mom,
@@ -491,11 +495,18 @@ def _synchronise(state: Ensemble, xi2, rate, t_sync, extra_var, cfg: Config):
     return _check_counter(state, counter0), lam, T_int, a2, a3
 
 
-_SYNC_ROWS = 16  # realisations per block of the synchronisation (below)
+_SYNC_PARTICLES = 2**14  # particles per block of the synchronisation (below), in blocks of at least 16 rows
 
 
-def _in_blocks(f, rows):
-    """f applied to blocks of _SYNC_ROWS realisations (rows: arrays with leading axis R), results stacked.
+def _sync_rows_per_block(N: int) -> int:
+    """Realisations per block of the CPU synchronisation: 16, more at small N (~2^14 particles per block, so
+    the loop's trips stay few: 512 trips of 16 x 16 particles cost more than the moments). A function of N
+    alone, so a realisation's block has the same shape whatever R."""
+    return max(16, _SYNC_PARTICLES // int(N))
+
+
+def _in_blocks(f, rows, B: int):
+    """f applied to blocks of B realisations (rows: arrays with leading axis R), results stacked.
 
     Every block has the same shape, whatever R, and runs as the body of one loop: XLA:CPU compiles the
     moments' reductions to shape-dependent code (at small N it vectorised them across realisations for
@@ -504,7 +515,6 @@ def _in_blocks(f, rows):
     with copies of the last realisation. At least two trips, so the loop is never inlined.
     """
     R = rows[0].shape[0]
-    B = _SYNC_ROWS
     if R < B:
         rows = tuple(jnp.concatenate([x, jnp.repeat(x[-1:], B - R, axis=0)]) for x in rows)
     Rb = max(R, B)

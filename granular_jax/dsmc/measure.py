@@ -187,7 +187,7 @@ def cool(
                 bar.update(1)
     except KeyboardInterrupt:
         # keep what was measured if the homogeneous cooling state was reached and 3 outputs taken in it
-        if len(Ts) < n_rel + 3:
+        if len(Ts) < n_rel + 3 or getattr(r, "lost", None):  # (lost: the workers were killed, nothing to ask)
             raise
         r.interrupted = True
         s_measure = s_measure * (len(Ts) - n_rel) / n_meas

@@ -334,6 +334,7 @@ class ProcessRunner:
             self.id = self.pool.next_id
             self.pool.next_id += 1
         self.interrupted = False
+        self.lost = None  # "interrupted" (a second Ctrl-C killed the workers) or "failed": no worker to ask
         self.T = self.a2 = self.a3 = None
         self.scale = np.ones(self.R)
         self.t0 = np.zeros(self.R)
@@ -358,15 +359,19 @@ class ProcessRunner:
         out of step for every later run): a SIGINT handler of our own only notes it and asks every worker to
         stop at its next chunk; KeyboardInterrupt is raised once all replies are in. Any other failure before
         that (a dead worker, an error while sending) discards the pool, so the next run starts fresh ones."""
+        if self.lost:  # the workers of this runner were killed (a second Ctrl-C) or failed: nothing to ask
+            if self.lost == "interrupted":
+                raise KeyboardInterrupt
+            raise WorkerError("this run's worker processes were stopped by an earlier failure; the run is lost")
         n = len(self.parts)
         pool = self.pool
-        note = {"interrupted": False}
+        note = {"interrupted": False, "in_flight": True}
 
         def on_sigint(*_):
-            if note["interrupted"]:  # a second Ctrl-C: stop now (the workers are killed, their state is lost)
-                raise KeyboardInterrupt
+            if note["interrupted"] and note["in_flight"]:
+                raise KeyboardInterrupt  # a second Ctrl-C: stop now (the workers are killed, the run is lost)
             note["interrupted"] = True
-            for p in pool.procs[:n]:
+            for p in pool.procs[:n] if note["in_flight"] else ():
                 try:
                     os.kill(p.pid, signal.SIGUSR1)
                 except OSError:
@@ -376,7 +381,9 @@ class ProcessRunner:
         previous = signal.signal(signal.SIGINT, on_sigint) if main else None
         try:
             replies = self._exchange(op, payloads, bar)
-        except BaseException:
+            note["in_flight"] = False  # every reply is in: a Ctrl-C from here on is the first path's
+        except BaseException as e:
+            self.lost = "interrupted" if isinstance(e, KeyboardInterrupt) else "failed"
             _discard(pool)
             raise
         finally:
