@@ -469,8 +469,9 @@ class ProcessRunner:
     # --- the Runner interface the engines use
 
     def init_velocities(self, kind="maxwellian", T=1.0, a2=0.0, velocities=None):
-        if velocities is not None and np.shape(velocities) != (self.R, self.N, self.dim):  # (the run's, not a block's)
-            raise ValueError(f"saved velocities have shape {np.shape(velocities)}, expected {(self.R, self.N, self.dim)}")
+        want = (self.R, self.N, self.dim)  # the run's shape, not a worker's block's
+        if velocities is not None and np.shape(velocities) != want:
+            raise ValueError(f"saved velocities have shape {np.shape(velocities)}, expected {want}")
         self._call("init_velocities", kind, T, a2, velocities=velocities)
 
     def set_drive(self, x):

@@ -174,9 +174,8 @@ def calibration_of(
     if calibration_tau is not None:
         cal_kw["tau"] = calibration_tau
     r = runner
-    common = dict(
-        dim=r.dim, particles=r.N, scheme=r.scheme, dtype=r.dtype, progress=r.progress, processes=processes, devices=devices
-    )
+    common = dict(dim=r.dim, particles=r.N, scheme=r.scheme, dtype=r.dtype, progress=r.progress)
+    common.update(processes=processes, devices=devices)
     if th.kind == "drag":  # no power law T_s(xi): a calibration per drive (T_s), made when the drive is set
         if calibration is not None:
             raise ProgrammeError("calibration cannot be given with drag (the engine calibrates each drive's T_s)")
