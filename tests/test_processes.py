@@ -88,18 +88,13 @@ def test_second_ctrl_c_kills_the_workers_at_once():
     assert all(p is not pool.pool for p in processes._POOLS.values())
     with pytest.raises(KeyboardInterrupt):  # the lost runner answers nothing more (no "worker died" error)
         pool.majorant_violations()
-    # through a programme: a second Ctrl-C ends the run as interrupted-and-lost (KeyboardInterrupt; the CLI then
-    # says "interrupted", exit 130), not as a false "worker died" error from the records' finishing queries
-    p = Programme(SteadyState(T_s=1.0, relax_tau=0.1), (Stage(Drive(0.5), Duration(tau=1e6), outputs=(1e6,)),))
-    pool = ProcessRunner(processes=2, realisations=4, **{**KW, "chunk": 10**7})
-    pool.init_velocities("maxwellian", T=1.0)
-    pool.set_drive(1.0)
-    pool.start_stage()
-    pool.run_until(0.01)  # compiled: the timers below land in the programme's long stage
-    threading.Timer(1.0, _thread.interrupt_main).start()
-    threading.Timer(1.5, _thread.interrupt_main).start()
-    with pytest.raises(KeyboardInterrupt):
-        execute(p, pool, 0.72)
+    # the interpreter then re-raises instead of keeping the run (whose finishing queries would reach dead workers):
+    # the CLI says "interrupted", exit 130, rather than a false "worker died" error
+    from types import SimpleNamespace
+
+    from granular_jax.dsmc.backend import DSMCEngine
+
+    assert DSMCEngine.interrupt(SimpleNamespace(runner=pool), {}) is False
     fresh = ProcessRunner(processes=2, realisations=4, **KW)  # the next run starts new workers
     fresh.init_velocities("maxwellian", T=1.0)
     assert fresh.counts() == (0, 0)
