@@ -207,7 +207,7 @@ def calibrate(
         seed=CALIBRATION_SEED,
         version=6,
         **p,
-    )  # 6: the sync in blocks of 16 realisations (its rounding); 5: majorant reset to G_MAX0 at every sync, new
+    )  # 6: the CPU sync in blocks of realisations (its rounding); 5: majorant reset to G_MAX0 at every sync, new
     # collision arithmetic (4: padded groups, majorant follows T)
     if th.kind != "white":  # (white keeps its cache keys)
         settings.update(th.settings())
