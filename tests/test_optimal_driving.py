@@ -210,7 +210,9 @@ def test_dsmc_confirms_the_gain():
     from granular_jax.optimal_dsmc import confirm_with_dsmc
 
     res = optimise(alpha=ALPHA, dim=DIM, to_temperature=T1, xi_max=XI_MAX, n_random=256, n_starts=2)
-    d = confirm_with_dsmc(res, particles=500, realisations=400, seed=3, n_boot=100)
+    # 1600 realisations: at 400 the paired bootstrap's error had heavy tails (gain 5.0 +- 1.6 after the engine's
+    # sync changed its last bits, against 5.35 +- 0.14 at 1600; measured 2026-12-16): the test was a coin flip
+    d = confirm_with_dsmc(res, particles=500, realisations=1600, seed=3, n_boot=100)
     g, e, gs = d["gain_T"], d["gain_T_err"], d["gain_T_sonine"]
     assert g is not None and e is not None
     assert abs(g - gs) < 3 * e + 0.1 * gs
