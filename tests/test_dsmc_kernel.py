@@ -140,3 +140,29 @@ def test_float32_clock_is_k_times_dt_after_many_candidates():
     k = np.asarray(r.state.n_cand)[:R] + 1  # the next candidate's index (real realisations, not the padding)
     assert np.all(k > 2.5e5)
     np.testing.assert_allclose(np.asarray(r.state.t, float)[:R], k * dt, rtol=1e-7)
+
+
+@pytest.mark.parametrize("dim", [2, 3])
+def test_sync_blocks_give_each_realisation_the_same_bits_whatever_r(dim):
+    # the CPU synchronisation's blocks (engine._in_blocks): R a multiple of the block, not one (the last block
+    # overlaps the one before), and below it (padded); every realisation's outputs must equal its own in the
+    # largest ensemble, bit for bit (the Runner's N >= 1024 uses blocks of 16 rows: exercised here at N = 64)
+    from functools import partial
+
+    from granular_jax.dsmc import engine
+
+    N, B, R = 64, 16, 70
+    k = jax.random.split(jax.random.key(1), 3)
+    v = jax.random.normal(k[0], (R, N, dim), jnp.float32)
+    vs = jnp.concatenate([v, 0.01 * jax.random.uniform(k[1], (R, N, 1), jnp.float32)], axis=-1)
+    level = 0.02 * jax.random.uniform(k[2], (R,), jnp.float32)  # some rows owe noise, some (level 0) not
+    level = level.at[::3].set(0.0)
+    key = rng.realisation_keys(7, 0, R)
+    counter = jnp.arange(R, dtype=jnp.uint32)
+    f = jax.jit(lambda *x: engine._in_blocks(partial(engine._sync_rows, drag=False), x, B))
+    full = f(vs, level, key, counter)
+    assert np.all(np.isfinite(np.asarray(full[1]))) and float(jnp.max(jnp.abs(full[2]))) > 0
+    for lo, n in ((0, 5), (3, 16), (10, 17), (20, 32), (1, 47)):
+        part = f(vs[lo : lo + n], level[lo : lo + n], key[lo : lo + n], counter[lo : lo + n])
+        for a, b in zip(part, full):
+            np.testing.assert_array_equal(np.asarray(a), np.asarray(b)[lo : lo + n])
