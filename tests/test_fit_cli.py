@@ -22,7 +22,7 @@ def runs(tmp_path_factory):
         "--particles",
         "128",
         "--realisations",
-        "256",
+        "512",
         "--tau-max",
         "1.0",
         "--outputs",
@@ -64,7 +64,7 @@ def test_fit_b_pools_runs_and_fixes_a2s_to_the_calibration(runs, capsys):
     d = json.loads(capsys.readouterr().out)
     cal = d["calibration"]
     # the pool is both ensembles; a2_s is the calibration's, not fitted, with its error
-    assert d["realisations"] == 512 and d["runs_pooled"] == 2 and d["seed"] == list(SEEDS)
+    assert d["realisations"] == 1024 and d["runs_pooled"] == 2 and d["seed"] == list(SEEDS)
     assert d["a2_steady_fixed"] and d["a2_steady_source"] == "calibration"
     assert d["a2_steady_fit"] == cal["a2_steady"] and d["a2_steady_fit_err"] == cal["a2_steady_err"]
     assert d["B"] > 0 and d["B_err"] > 0
@@ -84,7 +84,8 @@ def test_fit_b_method_log_slope_reports_the_log_slope_as_B(runs, capsys):
     capsys.readouterr()
     # a2_s not given: the log-slope's default, the calibration's (the ODE fit beside it uses it too, so the
     # ODE part is the fit test_fit_b_pools_runs_and_fixes_a2s_to_the_calibration compiled)
-    # seed 3: at these sizes (calibration of 32 realisations) seed 2 has fewer than 3 points above the cut
+    # seed 3: at these sizes (512 realisations, calibration of 32) enough points above the cut (at 256 neither
+    # seed had 3 once the calibration sampled every 0.125 tau)
     assert main(["fit-b", "--from", str(runs[1]), "--method", "log-slope", "--bootstrap", "20", "--json"]) == 0
     d = json.loads(capsys.readouterr().out)
     for k in (*KEYS, "error_method", "B_err_jacobian", "B_exponential", "a2_steady_fixed", "B_eqB", "B_gmt12"):
@@ -146,7 +147,9 @@ def test_pooled_statistics_are_those_of_the_concatenated_ensemble(runs):
     from granular_jax.dsmc.ensemble import kovacs_statistics, pooled_statistics
     from granular_jax.dsmc.io import load_run
 
-    tau, st, headers = pooled_statistics(runs)
+    from granular_jax.dsmc.energy_balance import controlled_temperatures
+
+    tau, st, headers = pooled_statistics(runs, control_variates=False)
     loaded = [load_run(p) for p in runs]
     k = len(headers[0]["stages"]) - 1
     T = np.concatenate([r[f"stage{k}_T"] for r in loaded])
@@ -155,11 +158,20 @@ def test_pooled_statistics_are_those_of_the_concatenated_ensemble(runs):
     np.testing.assert_allclose(st["beta_minus_1"], b, rtol=0, atol=1e-15)
     np.testing.assert_allclose(st["beta_minus_1_err"], np.hypot(b_err, cal["c_err"] / cal["c"] / 2), rtol=1e-12)
     np.testing.assert_allclose(st["a2"], np.concatenate([r[f"stage{k}_a2"] for r in loaded]).mean(0), rtol=1e-12)
+    # by default the pool's T carries the control variates of the concatenated records (fitted on the pool)
+    rec = {n: np.concatenate([r[f"stage{k}_{n}"] for r in loaded]) for n in ("T", "gs2", "gq", "T_start")}
+    rec.update(t=loaded[0][f"stage{k}_t"], xi2=headers[0]["stages"][k]["xi2"])
+    Z = controlled_temperatures(rec, 0.3, 2, 128)[0]
+    _, stc, _ = pooled_statistics(runs)
+    np.testing.assert_allclose(stc["beta_minus_1"], obs.jackknife_beta(Z, headers[0]["stages"][k]["T_s"])[0], atol=1e-15)
+    assert np.all(stc["beta_minus_1_err"][1:] < st["beta_minus_1_err"][1:])  # smaller after t_w
     # one run through the same function reproduces what the run itself saved (the refactor changed nothing)
     r0, res0 = loaded[0], loaded[0]["header"]["result"]
     one = kovacs_statistics(
         np.asarray(res0["tau"]),
-        r0[f"stage{k}_T"],
+        controlled_temperatures(
+            {**{n: r0[f"stage{k}_{n}"] for n in ("T", "gs2", "gq", "T_start", "t")}, "xi2": rec["xi2"]}, 0.3, 2, 128
+        )[0],
         r0[f"stage{k}_a2"],
         headers[0]["stages"][k]["T_s"],
         cal,
@@ -192,9 +204,10 @@ def test_pooling_refuses_what_is_not_one_experiment(runs, tmp_path):
     with pytest.raises(ValueError, match="other output times"):
         load_runs_pooled([runs[0], other_t])
     # blocks of one seed (first_realisation, as on several hosts): disjoint pools, overlapping is refused
-    disjoint = _copy(runs[0], tmp_path / "block2.npz", setting(first_realisation=256))
+    disjoint = _copy(runs[0], tmp_path / "block2.npz", setting(first_realisation=512))
     headers, arrays, _ = load_runs_pooled([runs[0], disjoint])
-    assert arrays["stage2_a2"].shape[0] == 512
+    assert arrays["stage2_a2"].shape[0] == 1024
+    assert arrays["stage2_gq"].shape[0] == 1024 and arrays["stage2_T_start"].shape == (1024,)  # the controls' too
     overlap = _copy(runs[0], tmp_path / "overlap.npz", setting(first_realisation=100))
     with pytest.raises(ValueError, match="same realisations"):
         load_runs_pooled([runs[0], overlap])
@@ -255,6 +268,6 @@ def test_reproduce_script_pools_runs_of_one_experiment(runs, tmp_path):
     groups = rd._experiments([str(runs[0]), str(other), str(runs[1])])
     assert groups == [[str(runs[0]), str(runs[1])], str(other)]  # pooled by experiment, the odd one alone
     r = rd.summarise(groups[0], n_bootstrap=20)
-    assert r["runs_pooled"] == 2 and r["realisations"] == 512 and r["seed"] == list(SEEDS)
+    assert r["runs_pooled"] == 2 and r["realisations"] == 1024 and r["seed"] == list(SEEDS)
     assert r["B_fit"] > 0 and r["B_fit_calibrated_a2s"] > 0 and len(r["beta_minus_1"]) == 21
     assert "a2_s from the calibration" in rd.table1_markdown([r])

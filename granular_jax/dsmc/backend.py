@@ -138,9 +138,11 @@ class DSMCEngine(Engine):
             "a3": [],
             "s": [],
             "gs2": [],
+            "gq": [],
             "inserted": inserted,
             "a2_start": np.asarray(r.a2, float).copy(),
             "a3_start": np.asarray(r.a3, float).copy(),
+            "T_start": None if r.T is None else np.asarray(r.T, float).copy(),  # (after a rescale or kick at t_w: the energy balance's T_0)
         }
         self._bar = progress_bar(r.progress, stage.name or "stage")
         return rec
@@ -207,8 +209,9 @@ class DSMCEngine(Engine):
         r = self.runner
         if self._bar is not None:
             self._bar.close()
-        for k in ("T", "a2", "a3", "s", "gs2"):
+        for k in ("T", "a2", "a3", "s", "gs2", "gq"):
             rec[k] = np.asarray(rec[k]).T.reshape(r.R, -1) if rec[k] else np.zeros((r.R, 0))
+        rec["xi2"] = float(r.xi2) if r.thermostat.kind == "white" else None  # the stage's drive (physical)
         # (K,) on a time grid; (R, K) on a grid in s (each realisation reaches s_k at its own time)
         rec["t"] = np.asarray(rec["t"]).T.reshape(r.R, -1) if rec.get("by_count") else np.asarray(rec["t"])
 
@@ -220,6 +223,7 @@ class DSMCEngine(Engine):
             "a2": m["a2"],
             "a3": m["a3"],
             "gs2": m["gs2"],
+            "gq": m["gq"],
             "s": 2.0 * m["n_acc"] / self.runner.N,
         }
         for k, v in row.items():

@@ -19,6 +19,7 @@ from __future__ import annotations
 import json
 import os
 from pathlib import Path
+from typing import NamedTuple
 
 import numpy as np
 
@@ -26,36 +27,49 @@ from .. import theory
 from ..measurements import Calibration
 from ..precision import float64
 from ..thermostats import check_thermostat
+from .energy_balance import collision_fluctuation, controlled_mean, heating_fluctuation, variance_factor
 from .processes import make_runner
 from .runner import Runner
 
 __all__ = ["calibrate", "CALIBRATION_SEED", "DEFAULTS", "realisations_for_run"]
 
 CALIBRATION_SEED = 20140917
-DEFAULTS = {"realisations": 256, "tau": 50.0, "relax_tau": 5.0, "dtau": 0.25}
+# outputs every 0.125 tau: the controlled estimate's variance is 0.76 of that at 0.25 tau for ~10% more
+# time (docs/dsmc.md, "Calibration"); 2.5 tau of relaxation from a Maxwellian at the first-Sonine T_s
+DEFAULTS = {"realisations": 256, "tau": 50.0, "relax_tau": 2.5, "dtau": 0.125}
 _MEMORY: dict[str, dict] = {}
 
 # Sizing the calibration from the run it serves (issue 11). c_err enters every beta - 1 as c_err/(2c).
 # The run's own error of beta - 1 is about 0.5 sqrt(v/(N M)) (v = N Var(T_r)/T^2, NOTES.md); the
-# calibration's, time-averaged over tau_cal, about 0.5 sqrt(v KAPPA/(N R_cal tau_cal)), KAPPA the
+# calibration's, time-averaged over tau_cal, about 0.5 sqrt(v KAPPA f/(N R_cal tau_cal)), KAPPA the
 # integrated autocorrelation time of T_r (x 2) in tau: measured 0.6 (N = 1024, alpha = 0.3: c_err/(2c) =
-# 1.2e-4 at 256 x 50 tau). v and N cancel: c_err/(2c) <= RATIO x the run's error needs
-# R_cal tau_cal >= KAPPA M / RATIO^2.
+# 1.2e-4 at 256 x 50 tau, plain time average), f the control variates' variance factor
+# (`energy_balance.variance_factor`; 1 without them). v and N cancel: c_err/(2c) <= RATIO x the run's error
+# needs R_cal tau_cal >= KAPPA f M / RATIO^2.
 KAPPA = 0.6
 # 0.4 (the target share) x 0.65: at the extremum of a Kovacs hump, right after t_w where every realisation
 # was rescaled and with the extremum fitted over several outputs, the run's error is 0.65 of the steady-state
 # estimate (measured: Fig. 3(b), N = 1024, M = 16384: 8.8e-5 against 1.36e-4)
 RATIO = 0.26
+# the same with the run's own control variates (run_programme's default, white thermostat): the fitted
+# extremum's error is 0.32 of the steady-state estimate (measured: Fig. 3(b), N = 1024, M = 16384: 4.36e-5)
+RATIO_CONTROLLED = 0.4 * 0.32
 
 
-def realisations_for_run(realisations: int, tau: float | None = None) -> int:
+def realisations_for_run(realisations: int, tau: float | None = None, alpha: float | None = None) -> int:
     """Calibration realisations for a run of `realisations`: at least `DEFAULTS["realisations"]`, and
     enough that c_err/(2c) stays under ~0.4 x the run's statistical error of beta - 1 at a hump's extremum
-    (`RATIO` x its steady-state estimate; a multiple of 64)."""
+    (`RATIO` x its steady-state estimate; a multiple of 64). With `alpha` (white thermostat: the run and
+    the calibration both use their control variates, `energy_balance`) the run's error is smaller
+    (`RATIO_CONTROLLED`) and the calibration's variance is `energy_balance.variance_factor(alpha)` of the
+    plain one."""
     tau = DEFAULTS["tau"] if tau is None else float(tau)
     if not (tau > 0 and np.isfinite(tau)):
         raise ValueError(f"calibration-tau must be > 0, got {tau}")
-    need = KAPPA * int(realisations) / (RATIO**2 * tau)
+    if alpha is None:
+        need = KAPPA * int(realisations) / (RATIO**2 * tau)
+    else:
+        need = KAPPA * variance_factor(alpha) * int(realisations) / (RATIO_CONTROLLED**2 * tau)
     return max(DEFAULTS["realisations"], 64 * int(-(-need // 64)))
 
 
@@ -91,29 +105,59 @@ def time_unit(T_s, alpha, dim, thermostat):
     return 1.0 / thermostat.drag
 
 
-def steady_series(r: Runner, *, tau, relax_tau, dtau, T_s=None, with_a3=False):
-    """Per-realisation time series of T (in units of the first-Sonine T_s of the drive, `steady_drive`) and
-    a2 in the steady state, sampled on the runner `r` (fresh: its construction checked the settings). Returns
-    (T, a2, Ts_th, r), or (T, a2, Ts_th, r, a3) `with_a3`."""
+class SteadySeries(NamedTuple):
+    """What `steady_series` sampled: per-realisation series (R, n) of T (in units of `Ts_th`), a2 and a3; the
+    first-Sonine T_s of the drive; the runner; and the window's zero-mean noises per realisation (R, p), in
+    units of `Ts_th` (`energy_balance`): the collisions' (eb-m), and under the white thermostat the
+    heating's (eb-y); `control_names` says which."""
+
+    T: np.ndarray
+    a2: np.ndarray
+    a3: np.ndarray
+    Ts_th: float
+    runner: Runner
+    controls: np.ndarray
+    control_names: tuple
+
+    def time_averaged_T(self):
+        """(mean, error, estimator) of the window's T in units of `Ts_th`: the time average per realisation,
+        then its mean over realisations, with the window's noises as control variates ("controlled"; a
+        window too short or too few realisations: "time_average")."""
+        X = self.T.mean(axis=1)
+        m, e, b, _ = controlled_mean(X, self.controls)
+        return m, e, ("controlled" if np.any(b != 0) else "time_average")
+
+
+def steady_series(r: Runner, *, tau, relax_tau, dtau, T_s=None) -> SteadySeries:
+    """Per-realisation time series of T (in units of the first-Sonine T_s of the drive, `steady_drive`), a2
+    and a3 in the steady state, sampled every `dtau` over `tau` after `relax_tau` (all in tau of (1.18)) on
+    the runner `r` (fresh: its construction checked the settings); with the window's noises for the control
+    variates (`SteadySeries`). Ctrl-C keeps the outputs taken (`r.interrupted`)."""
     drive, Ts_th = steady_drive(r.alpha, r.dim, r.thermostat, T_s)
     t_of_tau = time_unit(Ts_th, r.alpha, r.dim, r.thermostat)
     r.init_velocities("maxwellian", T=Ts_th)
     r.set_drive(drive)
     r.start_stage()
     r.run_until(relax_tau * t_of_tau)
-    r.sync(relax_tau * t_of_tau)
+    T_prev = r.sync(relax_tau * t_of_tau)["T"]
     r.start_stage()
+    white = r.thermostat.kind == "white"
     n = max(1, int(round(tau / dtau)))
-    Ts, a2s, a3s = [], [], []
+    Ts, a2s, a3s, noise = [], [], [], []
     bar = progress_bar(r.progress, "steady state", total=n, unit=" output")
     try:
         for k in range(1, n + 1):
             t = k * dtau * t_of_tau
             r.run_until(t)
             m = r.sync(t)
+            ys = [collision_fluctuation(m["gs2"], m["gq"], r.alpha, r.dim, r.N)]
+            if white:
+                ys.append(heating_fluctuation(T_prev, m["T"], m["gs2"], dtau * t_of_tau, drive, r.alpha, r.dim, r.N))
+            T_prev = m["T"]
             Ts.append(m["T"] / Ts_th)
             a2s.append(m["a2"])
             a3s.append(m["a3"])
+            noise.append(np.stack(ys, axis=1) / Ts_th)
             if bar is not None:
                 bar.update(1)
     except KeyboardInterrupt:
@@ -124,10 +168,11 @@ def steady_series(r: Runner, *, tau, relax_tau, dtau, T_s=None, with_a3=False):
     finally:
         if bar is not None:
             bar.close()
-    if with_a3:
-        k = min(len(Ts), len(a2s), len(a3s))  # an interrupt between the appends leaves one output short
-        return np.asarray(Ts[:k]).T, np.asarray(a2s[:k]).T, Ts_th, r, np.asarray(a3s[:k]).T
-    return np.asarray(Ts).T, np.asarray(a2s).T, Ts_th, r
+    k = min(len(Ts), len(a2s), len(a3s), len(noise))  # an interrupt between the appends leaves one output short
+    T, a2, a3 = (np.asarray(x[:k]).T for x in (Ts, a2s, a3s))
+    controls = np.sum(noise[:k], axis=0)  # (R, p): sums over the window
+    names = ("collisions", "heating") if white else ("collisions",)
+    return SteadySeries(T, a2, a3, Ts_th, r, controls, names)
 
 
 def progress_bar(progress, desc, total=None, unit=" iter"):
@@ -205,10 +250,13 @@ def calibrate(
         scheme=scheme,
         dtype=dtype,
         seed=CALIBRATION_SEED,
-        version=6,
+        version=7,
         **p,
-    )  # 6: the CPU sync in blocks of realisations (its rounding); 5: majorant reset to G_MAX0 at every sync, new
-    # collision arithmetic (4: padded groups, majorant follows T)
+        # how c is estimated from the window: time averages with the collisions' and (white) the heating's
+        # noise as control variates (energy_balance.py)
+        c_estimator="controlled",
+    )  # 7: c_estimator (the window's noises as control variates: several times smaller c_err); 6: the CPU sync in blocks of realisations (its
+    # rounding); 5: majorant reset to G_MAX0 at every sync, new collision arithmetic (4: padded groups, majorant follows T)
     if th.kind != "white":  # (white keeps its cache keys)
         settings.update(th.settings())
         if th.kind == "drag":
@@ -246,18 +294,18 @@ def calibrate(
         kick_every=kick_every if scheme == "kicks" else None,
         thermostat=th,
     )
-    T, a2, Ts_th, run = steady_series(runner, tau=p["tau"], relax_tau=p["relax_tau"], dtau=p["dtau"], T_s=T_s)
-    if run.interrupted:  # a shorter calibration than its settings say must never be cached or used
+    ser = steady_series(runner, tau=p["tau"], relax_tau=p["relax_tau"], dtau=p["dtau"], T_s=T_s)
+    if ser.runner.interrupted:  # a shorter calibration than its settings say must never be cached or used
         raise KeyboardInterrupt
     # white, gaussian: the physical T_s at xi = 1 (gamma_G = 1) per realisation = c; drag: T_s / T_s^Sonine
-    Tr = T.mean(axis=1) * (1.0 if th.kind == "drag" else Ts_th)
-    ar = a2.mean(axis=1)
-    R = Tr.size
+    unit = 1.0 if th.kind == "drag" else ser.Ts_th
+    Tm, Te, estimator = ser.time_averaged_T()
+    ar = ser.a2.mean(axis=1)
     out = {
-        "c": float(Tr.mean()),
-        "c_err": float(Tr.std(ddof=1) / np.sqrt(R)),
+        "c": Tm * unit,
+        "c_err": Te * unit,
         "a2_steady": float(ar.mean()),
-        "a2_steady_err": float(ar.std(ddof=1) / np.sqrt(R)),
+        "a2_steady_err": float(ar.std(ddof=1) / np.sqrt(ar.size)),
         "settings": settings,
     }
     _MEMORY[key] = out

@@ -250,6 +250,8 @@ def _step(cfg: Config, state: Ensemble, alpha, xi2, rate, target, T_cross, n_sto
         n_cand=state.n_cand + L,
         n_viol=state.n_viol + jnp.sum(valid & viol, axis=1, dtype=jnp.int32),
         gs2=state.gs2 + jnp.sum(jnp.where(acc, gsig2, dt(0)), axis=1),
+        # the expected gs2 of the same candidates given their pairs, / <cos^2 theta>: accepted with p = |g|/g_max
+        gq=state.gq + jnp.sum(jnp.where(valid, gn2 * gn / g_max_k, dt(0)), axis=1),
     )
     done, t_stop = state.done, state.t_stop
     if cfg.noise and cfg.scheme == "kicks":
@@ -485,6 +487,7 @@ def _synchronise(state: Ensemble, xi2, rate, t_sync, extra_var, cfg: Config):
         counter=state.counter + 1,
         w=block_words(state.key, state.counter + 1, state.w.shape[1], d1 - 1),
         gs2=z,
+        gq=z,
         kin=kin,
         mom=mom,
         sig_sum=z,

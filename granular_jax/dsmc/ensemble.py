@@ -16,6 +16,7 @@ import math
 import numpy as np
 
 from . import observables as obs
+from .energy_balance import controlled_temperatures
 from .extremum import bootstrap_extremum, fit_extremum_status
 
 __all__ = ["kovacs_statistics", "pooled_statistics"]
@@ -97,8 +98,9 @@ def kovacs_statistics(tau, T, a2, T_s, cal, *, dim, particles, a2_w=None, n_boot
     }
 
 
-def pooled_statistics(paths, *, n_boot=100):
-    """`kovacs_statistics` of several saved runs of one experiment (different seeds) as one ensemble.
+def pooled_statistics(paths, *, n_boot=100, control_variates=True):
+    """`kovacs_statistics` of several saved runs of one experiment (different seeds) as one ensemble, with the
+    final stage's control variates (`energy_balance.controlled_temperatures`) where every run saved them.
 
     Returns (tau, statistics, headers); the final stage must be on a time grid (tau (K,))."""
     from .. import theory
@@ -112,9 +114,14 @@ def pooled_statistics(paths, *, n_boot=100):
     if np.ndim(t) != 1:
         raise ValueError("pooling runs on a grid in collisions per particle is not supported: use time grids")
     tau = theory.tau_of_t(t, T_s, st["alpha"], st["dim"])
+    T = arrays[f"stage{k}_T"]
+    xi2 = [hh["stages"][k].get("xi2") for hh in headers]
+    rec = {n: arrays.get(f"stage{k}_{n}") for n in ("T", "gs2", "gq", "T_start")}
+    rec.update(t=t, xi2=xi2[0] if all(x is not None and x == xi2[0] for x in xi2) else None)
+    cv = controlled_temperatures(rec, st["alpha"], st["dim"], st["particles"]) if control_variates else None
     stats = kovacs_statistics(
         tau,
-        arrays[f"stage{k}_T"],
+        T if cv is None else cv[0],
         arrays[f"stage{k}_a2"],
         T_s,
         h.get("calibration"),

@@ -48,11 +48,17 @@ def save_run(path, *, programme, runner, records, calibration, result=None):
     desc = {}
     stages = []
     for k, rec in enumerate(records):
-        stages.append({"name": rec["name"], "T_s": rec["T_s"], "outputs": int(np.size(rec["t"]))})
+        stages.append(
+            {"name": rec["name"], "T_s": rec["T_s"], "outputs": int(np.size(rec["t"])), "xi2": rec.get("xi2")}
+        )
         if np.size(rec["t"]):
-            for name in ("t", "T", "a2", "a3", "s"):
-                if name in rec:  # a3: records of engines that measure it
+            for name in ("t", "T", "a2", "a3", "s", "gs2", "gq", "T_start"):
+                if rec.get(name) is not None:  # a3: records of engines that measure it; gs2 ...: the DSMC's
                     arrays[f"stage{k}_{name}"] = np.asarray(rec[name])
+            if rec.get("gq") is not None:
+                desc[f"stage{k}_gs2"] = "per-realisation sum of (g.sigma_hat)^2 over each output interval's collisions (R, K)"
+                desc[f"stage{k}_gq"] = "per-realisation sum of |g|^3/g_max over each output interval's candidates (R, K)"
+                desc[f"stage{k}_T_start"] = "per-realisation T at the stage start (R,)"
             desc[f"stage{k}_t"] = (
                 "per-realisation physical time from the stage start (R, K), grid in s"
                 if np.ndim(rec["t"]) == 2
@@ -169,7 +175,9 @@ def load_runs_pooled(paths):
         try:
             h = load_run(p, names=())["header"]
             k = _final_stage(h, p)
-            run = load_run(p, names=[f"stage{k}_{name}" for name in ("t", "T", "a2", "a3", "s")])
+            run = load_run(
+                p, names=[f"stage{k}_{name}" for name in ("t", "T", "a2", "a3", "s", "gs2", "gq", "T_start")]
+            )
         except (OSError, ValueError, KeyError) as e:
             raise ValueError(f"cannot use saved run: {e}") from None
         headers.append(h)
@@ -177,6 +185,8 @@ def load_runs_pooled(paths):
         for name in ("t", "T", "a2", "s"):
             arrays.setdefault(f"stage{k}_{name}", []).append(run[f"stage{k}_{name}"])
         arrays.setdefault(f"stage{k}_a3", []).append(run.get(f"stage{k}_a3"))  # None: saved before a3
+        for name in ("gs2", "gq", "T_start"):  # the control variates' (None: saved before them)
+            arrays.setdefault(f"stage{k}_{name}", []).append(run.get(f"stage{k}_{name}"))
     if len(paths) > 1:
         for p, h in zip(paths, headers):
             if (h.get("result") or {}).get("reads_ensemble"):
@@ -214,7 +224,10 @@ def load_runs_pooled(paths):
         arrays[f"stage{k}_t"] = np.concatenate(ts, axis=0)
     if any(a is None for a in arrays[f"stage{k}_a3"]):  # a run saved before a3 was measured: pool without it
         del arrays[f"stage{k}_a3"]
-    for name in ("T", "a2", "a3", "s"):
+    for name in ("gs2", "gq", "T_start"):  # likewise the control variates' records
+        if any(a is None for a in arrays[f"stage{k}_{name}"]):
+            del arrays[f"stage{k}_{name}"]
+    for name in ("T", "a2", "a3", "s", "gs2", "gq", "T_start"):
         if f"stage{k}_{name}" in arrays:
             arrays[f"stage{k}_{name}"] = np.concatenate(arrays[f"stage{k}_{name}"], axis=0)
     return headers, arrays, k

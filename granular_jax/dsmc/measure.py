@@ -78,8 +78,9 @@ def steady(
             raise ValueError(f"{name} must be > 0, got {x}")
     from .calibration import steady_series
 
-    T, a2, Ts_th, r, a3 = steady_series(r, tau=tau, relax_tau=relax_tau, dtau=dtau, T_s=temperature, with_a3=True)
-    Tm, Te = obs.mean_err(T.mean(axis=1))
+    ser = steady_series(r, tau=tau, relax_tau=relax_tau, dtau=dtau, T_s=temperature)
+    T, a2, a3, Ts_th = ser.T, ser.a2, ser.a3, ser.Ts_th
+    Tm, Te, T_estimator = ser.time_averaged_T()
     am, ae = obs.mean_err(a2.mean(axis=1))
     a3m, a3e = obs.mean_err(a3.mean(axis=1))
     a2c = float(obs.bias_corrected_a2(am, dim, particles))
@@ -116,6 +117,7 @@ def steady(
         thermostat=th.kind,
         drag=th.drag,
         T_s_theory=Ts_th,
+        T_estimator=T_estimator,
     )
 
 

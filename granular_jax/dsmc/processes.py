@@ -336,6 +336,7 @@ class ProcessRunner:
         self.interrupted = False
         self.lost = None  # "interrupted" (a second Ctrl-C killed the workers) or "failed": no worker to ask
         self.T = self.a2 = self.a3 = None
+        self.xi2 = 0.0
         self.scale = np.ones(self.R)
         self.t0 = np.zeros(self.R)
         self.candidates = 0
@@ -476,6 +477,8 @@ class ProcessRunner:
 
     def set_drive(self, x):
         self._call("set_drive", x)
+        if self.thermostat.kind != "gaussian":  # the physical xi^2, as `Runner.xi2` (the energy balance reads it)
+            self.xi2 = float(x)
 
     def start_stage(self):
         self._call("start_stage")

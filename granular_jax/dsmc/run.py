@@ -24,6 +24,7 @@ from ..result import KovacsResult
 from . import observables as obs
 from .backend import DSMCEngine
 from .calibration import calibrate
+from .energy_balance import controlled_temperatures
 from .ensemble import kovacs_statistics
 from .processes import make_runner
 from .runner import Runner
@@ -36,8 +37,8 @@ def execute(programme: Programme, runner: Runner, c: float | None, calibration_a
     """Run `programme` on `runner` (already constructed) through the one interpreter, with T_s = c xi^(4/3).
 
     Returns one record per stage run (the inserted relaxation of a `SteadyState` first):
-    {"name", "T_s", "t", "T" (R, K), "a2" (R, K), "a3" (R, K), "s" (R, K), "gs2" (R, K), "t_end" (R,),
-    "a2_start" (R,), "a3_start" (R,), "inserted"} (outputs only; see `granular_jax.dsmc.backend` for the
+    {"name", "T_s", "t", "T" (R, K), "a2" (R, K), "a3" (R, K), "s" (R, K), "gs2" (R, K), "gq" (R, K),
+    "t_end" (R,), "a2_start" (R,), "a3_start" (R,), "T_start" (R,), "xi2", "inserted"} (outputs only; see `granular_jax.dsmc.backend` for the
     programme's semantics)."""
     return run_stages(programme, DSMCEngine(runner, c, calibration_at))
 
@@ -86,6 +87,7 @@ def run_programme(
     candidates_per_step=None,
     thermostat=None,
     processes=None,
+    control_variates=True,
 ) -> KovacsResult:
     """Run a Kovacs-type programme with DSMC and return the final stage's outputs as a `KovacsResult`.
 
@@ -111,6 +113,10 @@ def run_programme(
     - `thermostat`: a `granular_jax.thermostats.Thermostat` (default white noise; docs/thermostats.md). With
       drag, each drive's T_s is calibrated where the programme first sets it (cached), and the result's
       calibration is the final drive's.
+
+    - `control_variates`: <T> of each output with the final stage's heating fluctuation (white thermostat)
+      and collisional noise as control variates (`granular_jax.dsmc.energy_balance`: zero mean, so the same
+      expectation; the variance of beta - 1 about halves at a hump's extremum); False: the plain mean.
 
     beta - 1 = sqrt(T_s / <T>) - 1 from ensemble-mean T; `beta_minus_1_err` is the jackknife error
     combined with c_err/(2c); `extremum` from a fit with bootstrap errors; A2_ini = a2(t_w)/a2_s from
@@ -142,7 +148,9 @@ def run_programme(
     t_start = time.perf_counter()
     records = execute(programme, runner, c, calibration_at)
     wall = time.perf_counter() - t_start
-    result, cal = finish(programme, runner, records, cal, calibration_at, n_boot=n_boot, wall=wall)
+    result, cal = finish(
+        programme, runner, records, cal, calibration_at, n_boot=n_boot, wall=wall, control_variates=control_variates
+    )
     if out is not None:
         from .io import save_run
 
@@ -167,7 +175,12 @@ def calibration_of(
         )
     # sized from this run by default, so the calibration's error stays under ~0.4 of the run's own
     cal_kw = (
-        {"realisations": realisations_for_run(runner.R, calibration_tau), "at_least": True}
+        {
+            "realisations": realisations_for_run(
+                runner.R, calibration_tau, alpha=runner.alpha if th.kind == "white" else None
+            ),
+            "at_least": True,
+        }
         if calibration_realisations is None
         else {"realisations": calibration_realisations}
     )
@@ -189,7 +202,7 @@ def calibration_of(
 
 
 @float64
-def finish(programme, runner, records, cal, calibration_at=None, *, n_boot=100, wall=None):
+def finish(programme, runner, records, cal, calibration_at=None, *, n_boot=100, wall=None, control_variates=True):
     """(KovacsResult, calibration) of the records of a run on `runner` (or on a runner-like pool of parts,
     `granular_jax.dsmc.split`): the final stage's statistics, or an empty curve if it was interrupted."""
     final = records[-1]
@@ -217,6 +230,7 @@ def finish(programme, runner, records, cal, calibration_at=None, *, n_boot=100, 
         wall=wall,
         complete=(len(records) >= len(programme.stages) and not runner.interrupted),
         records=records,
+        control_variates=control_variates,
     )
     return result, cal
 
@@ -229,7 +243,9 @@ def _final_T_s(programme, rec):
 
 
 @float64
-def kovacs_result(final, programme, runner, cal, *, n_boot=100, wall=None, complete=True, records=None) -> KovacsResult:
+def kovacs_result(
+    final, programme, runner, cal, *, n_boot=100, wall=None, complete=True, records=None, control_variates=True
+) -> KovacsResult:
     a, d, N = runner.alpha, runner.dim, runner.N
     T_s = final["T_s"]
     tau = theory.tau_of_t(final["t"], T_s, a, d) if T_s > 0 else np.asarray(final["t"])
@@ -239,9 +255,14 @@ def kovacs_result(final, programme, runner, cal, *, n_boot=100, wall=None, compl
         tau = tau.mean(axis=0) if tau.shape[0] else np.zeros(tau.shape[1])
     T, a2 = final["T"], final["a2"]
     K = tau.size
+    # T with the final stage's zero-mean noises (the heating's, the collisions') as control variates: the same
+    # mean, a smaller spread (energy_balance.py); None where they are not known (an s grid, a saved run)
+    cv = controlled_temperatures(final, a, d, N) if control_variates else None
     # a2 at t_w: the per-realisation a2 measured at the final stage's start (the state at t_w)
     a2_w = final.get("a2_start") if "a2_start" in final else None
-    st = kovacs_statistics(tau, T, a2, T_s, cal, dim=d, particles=N, a2_w=a2_w, n_boot=n_boot, a3=final.get("a3"))
+    st = kovacs_statistics(
+        tau, T if cv is None else cv[0], a2, T_s, cal, dim=d, particles=N, a2_w=a2_w, n_boot=n_boot, a3=final.get("a3")
+    )
     b, b_err, a2m, a2e, Te = st["beta_minus_1"], st["beta_minus_1_err"], st["a2"], st["a2_err"], st["T_err"]
     Tm, a2_ini, a2_ini_e, extremum = st["T"], st["a2_ini"], st["a2_ini_err"], st["extremum"]
     A2_ini, A2_ini_err, A2_ini_raw = st["A2_ini"], st["A2_ini_err"], st["A2_ini_raw"]
@@ -293,6 +314,11 @@ def kovacs_result(final, programme, runner, cal, *, n_boot=100, wall=None, compl
         else None,
         "tau_spread": (np.std(tau_r, axis=0) if by_count and K else None),
         "T_err": Te,
+        # "controlled": <T> (and beta - 1) with the final stage's noises as control variates; "ensemble_mean"
+        # without (an s grid, control_variates=False); the variance factor 1 - R^2 per output
+        "T_estimator": "ensemble_mean" if cv is None else "controlled",
+        "control_variates": None if cv is None else list(cv[2]),
+        "T_variance_factor": None if cv is None else cv[1],
         "candidates": runner.candidates,
         "majorant_violations": runner.majorant_violations(),
         "majorant_adaptations": runner.majorant_adaptations(),

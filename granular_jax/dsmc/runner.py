@@ -296,7 +296,8 @@ class Runner:
     def sync(self, t_sync=None, extra_var=None, crossing=0):
         """Synchronise at stage-relative physical `t_sync` (None: at each realisation's crossing).
 
-        Returns per-realisation dict of physical T, a2, a3, accepted collisions, sum (g.sigma)^2 (physical).
+        Returns per-realisation dict of physical T, a2, a3, accepted collisions, sum (g.sigma)^2 (physical) and
+        its expectation given the pairs drawn over <cos^2 theta> ("gq", `energy_balance`).
         """
         cfg = self._cfg(0)  # the synchronisation does not depend on the crossing flag
         s = self.state
@@ -306,6 +307,7 @@ class Runner:
         else:
             t_int = self._clock(np.broadcast_to(np.asarray(t_sync, float), (self.R,)) - self.t0)
         gs2 = np.asarray(s.gs2, float)[:R] * self.scale**2
+        gq = np.asarray(s.gq, float)[:R] * self.scale**2
         n_acc = np.asarray(s.n_acc)[:R]
         ev = np.zeros(self.R) if extra_var is None else np.asarray(extra_var, float) / self.scale**2
         # Gaussian thermostat: the loop's velocities are v e^{-gamma_G t}, its clock s; at the sync
@@ -315,6 +317,7 @@ class Runner:
         grow = 1 + g * s_phys
         dt_phys = s_phys if g == 0 else np.log1p(g * s_phys) / g
         gs2 = gs2 * grow**2  # (approximate under "gaussian": every collision counted at the sync's factor)
+        gq = gq * grow**2
         self.state, lam, T_int, a2, a3 = _guarded(
             self._synchronise,
             s,
@@ -331,7 +334,7 @@ class Runner:
         self.T = T
         self.a2 = np.asarray(a2, float)[:R]
         self.a3 = np.asarray(a3, float)[:R]
-        return {"T": T, "a2": self.a2, "a3": self.a3, "n_acc": n_acc, "gs2": gs2, "t": self.t0.copy()}
+        return {"T": T, "a2": self.a2, "a3": self.a3, "n_acc": n_acc, "gs2": gs2, "gq": gq, "t": self.t0.copy()}
 
     @float64
     def accepted(self):

@@ -36,7 +36,7 @@ __all__ = ["run_split", "part_ranges", "SplitError", "SCHEDULERS"]
 SCHEDULERS = ("serial", "dask")
 PART_FORMAT = "granular-jax-dsmc-part"
 # record entries with one row per realisation (the rest, e.g. a time grid's output times, are shared by all)
-_PER_REALISATION = ("T", "a2", "a3", "s", "gs2", "a2_start", "a3_start", "t_end")
+_PER_REALISATION = ("T", "a2", "a3", "s", "gs2", "gq", "a2_start", "a3_start", "T_start", "t_end")
 
 
 class SplitError(ValueError):
@@ -140,7 +140,7 @@ def _pool_records(parts):
         for name, v in recs[0].items():
             vals = [r.get(name) for r in recs]
             if name in _PER_REALISATION or (name == "t" and np.ndim(v) == 2):  # an s grid: per-realisation times
-                rec[name] = np.concatenate(vals, axis=0)
+                rec[name] = None if any(x is None for x in vals) else np.concatenate(vals, axis=0)
             elif all(_same(v, w) for w in vals[1:]):
                 rec[name] = v
             else:

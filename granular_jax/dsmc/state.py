@@ -94,6 +94,9 @@ class Ensemble(eqx.Module):
     n_viol: jax.Array  # (R,) int32 majorant violations (detected and corrected)
     since_kick: jax.Array  # (R,) int32 accepted collisions since the last kick ("kicks")
     gs2: jax.Array  # (R,) sum of (g.sigma)^2 over accepted collisions since the last sync
+    # (R,) sum over the candidates since the last sync of |g|^3 / g_max: <cos^2 theta> times it is the expected
+    # gs2 given the pairs drawn, so gs2 minus that is a zero-mean martingale (dsmc/energy_balance.py)
+    gq: jax.Array
     kin: jax.Array  # (R,) sum |v|^2 (tracked only in crossing stages)
     mom: jax.Array  # (R, d) sum v (tracked only in crossing stages)
     sig_sum: jax.Array  # (R,) sum_i sig_i (tracked only in crossing stages; "drag": sum_i (e^{2 gamma t_i} - 1))
@@ -141,6 +144,7 @@ def new_ensemble(v, key, g_max, block: int = 1) -> Ensemble:
         n_viol=zi,
         since_kick=zi,
         gs2=z,
+        gq=z,
         kin=jnp.sum(v * v, axis=(1, 2)),
         mom=jnp.sum(v, axis=1),
         sig_sum=z,
