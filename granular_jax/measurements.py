@@ -57,8 +57,9 @@ class SteadyResult(_Measurement):
     - `a3`, `a3_err`: third Sonine coefficient, <c^6>/<c^6>_M = 1 + 3 a2 - a3 (`dsmc.observables`, a3-def), the
       per-realisation estimator (its bias, Eq. a3-bias, included).
     - `T`, `T_err`: temperature in units of the first-Sonine T_s of (1.11) at xi = 1; `T_estimator`:
-      "energy_balance" (white thermostat: the time average with the heating's fluctuation as control
-      variate, `dsmc.energy_balance`, 2-4x smaller variance) or "time_average" (drag, Gaussian).
+      "controlled" (the time average with the window's zero-mean noises as control variates,
+      `dsmc.energy_balance`: 6-13x smaller variance with white noise, where the heating's is known) or
+      "time_average" (`control_variates=False`).
     - `a2_bias_corrected`: `a2` with the estimator's O(1/N) bias removed, to compare with (1.10).
     - `a3_bias_corrected`: `a3` with the estimated bias (a3-bias) removed (a4 taken as 0).
     - `a2_theory`: first-Sonine a2_s, Eq. (1.10).

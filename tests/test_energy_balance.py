@@ -119,3 +119,33 @@ def test_kovacs_run_with_control_variates():
     # too few realisations: the plain mean
     small = {k: (v[:32] if isinstance(v, np.ndarray) and v.shape[:1] == (512,) else v) for k, v in final.items()}
     assert controlled_temperatures(small, 0.3, 2, 64) is None
+
+
+def test_collision_noise_has_zero_mean_under_the_gaussian_thermostat():
+    # Under the Gaussian thermostat the majorant follows a schedule between syncs (engine.py): a candidate at
+    # which it adapts was accepted with the majorant before the adaptation, and gq must use that one (with the
+    # adapted one M's mean was -3.0 standard errors at 512 realisations in the review of this change: about -6
+    # at these 2048). Only the collisions' control exists there. Tolerance: 3.5 standard errors of the mean.
+    r = Runner(alpha=0.3, dim=2, particles=16, realisations=2048, seed=1, progress=False, thermostat="gaussian")
+    s = cal.steady_series(r, tau=20.0, relax_tau=1.0, dtau=0.125)
+    assert s.control_names == ("collisions",) and r.majorant_adaptations() > 0
+    M = s.controls[:, 0]
+    assert abs(M.mean()) < 3.5 * M.std(ddof=1) / np.sqrt(M.size)
+
+
+def test_no_heating_control_without_heating():
+    # a final stage with xi = 0 (free cooling): the heating's sum is float32 rounding, not a zero-mean noise,
+    # so only the collisions' control is used
+    rng = np.random.default_rng(1)
+    R, K = 128, 4
+    rec = {
+        "T": 1 + 0.01 * rng.normal(size=(R, K)),
+        "gs2": rng.uniform(1, 2, (R, K)),
+        "gq": rng.uniform(1, 2, (R, K)),
+        "t": np.arange(K, dtype=float),
+        "T_start": np.ones(R),
+        "xi2": 0.0,
+    }
+    assert controlled_temperatures(rec, 0.3, 2, 64)[2] == ["collisions"]
+    assert controlled_temperatures(dict(rec, xi2=1.0), 0.3, 2, 64)[2] == ["collisions", "heating"]
+    assert controlled_temperatures(dict(rec, T_start=None), 0.3, 2, 64) is None

@@ -144,10 +144,9 @@ def test_pooled_statistics_are_those_of_the_concatenated_ensemble(runs):
     import numpy as np
 
     from granular_jax.dsmc import observables as obs
+    from granular_jax.dsmc.energy_balance import controlled_temperatures
     from granular_jax.dsmc.ensemble import kovacs_statistics, pooled_statistics
     from granular_jax.dsmc.io import load_run
-
-    from granular_jax.dsmc.energy_balance import controlled_temperatures
 
     tau, st, headers = pooled_statistics(runs, control_variates=False)
     loaded = [load_run(p) for p in runs]
@@ -163,7 +162,9 @@ def test_pooled_statistics_are_those_of_the_concatenated_ensemble(runs):
     rec.update(t=loaded[0][f"stage{k}_t"], xi2=headers[0]["stages"][k]["xi2"])
     Z = controlled_temperatures(rec, 0.3, 2, 128)[0]
     _, stc, _ = pooled_statistics(runs)
-    np.testing.assert_allclose(stc["beta_minus_1"], obs.jackknife_beta(Z, headers[0]["stages"][k]["T_s"])[0], atol=1e-15)
+    np.testing.assert_allclose(
+        stc["beta_minus_1"], obs.jackknife_beta(Z, headers[0]["stages"][k]["T_s"])[0], atol=1e-15
+    )
     assert np.all(stc["beta_minus_1_err"][1:] < st["beta_minus_1_err"][1:])  # smaller after t_w
     # one run through the same function reproduces what the run itself saved (the refactor changed nothing)
     r0, res0 = loaded[0], loaded[0]["header"]["result"]

@@ -9,6 +9,7 @@ from __future__ import annotations
 from .options import (
     CLIError,
     add_alpha_dim,
+    add_control_variate_option,
     add_dsmc_options,
     add_thermostat_options,
     dask_from_args,
@@ -50,6 +51,7 @@ def kovacs_from_args(programme, args):
         candidates_per_step=args.candidates_per_step,
         thermostat=thermostat_from_args(args),
         processes=args.processes,
+        control_variates=getattr(args, "control_variates", True),  # (fit-b's runs: always)
     )
     # --splits / --dask (add_split_options; commands without them run in one process)
     splits, dask = getattr(args, "splits", None), getattr(args, "dask", None)
@@ -95,6 +97,7 @@ def _steady(args):
         kick_every=args.kick_every,
         thermostat=th,
         temperature=args.temperature,
+        control_variates=args.control_variates,
     )
     return to_json_value(res)
 
@@ -176,6 +179,7 @@ def _register_steady_cool(sub):
     )
     p.add_argument("--json", action="store_true", help="print JSON")
     add_dsmc_options(p)
+    add_control_variate_option(p)
     add_thermostat_options(p, temperature=True)
     p.set_defaults(func=_steady)
 

@@ -6,6 +6,7 @@ from .engines import ENGINES, sonine_reference
 from .options import (
     CLIError,
     add_alpha_dim,
+    add_control_variate_option,
     add_dsmc_options,
     add_programme_options,
     add_split_options,
@@ -78,6 +79,7 @@ def register(sub):
     k.add_argument("--json", action="store_true", help="print standard JSON")
     k.add_argument("--plot", metavar="FILE", default=None, help="write a plot of beta - 1 to FILE (png, pdf, svg)")
     add_dsmc_options(k)
+    add_control_variate_option(k)
     add_split_options(k)
     add_thermostat_options(k)
     k.set_defaults(func=_kovacs, text=_kovacs_text)

@@ -192,6 +192,20 @@ def add_dsmc_options(parser):
     return parser
 
 
+def add_control_variate_option(parser):
+    """--control-variates / --no-control-variates (kovacs, steady): <T> with the run's zero-mean noises as
+    control variates (granular_jax.dsmc.energy_balance) or the plain mean."""
+    parser.add_argument(
+        "--control-variates",
+        action=argparse.BooleanOptionalAction,
+        default=True,
+        help="estimate <T> (kovacs: of every output after t_w, hence beta - 1; steady: T_s) with the heating's "
+        "and the collisions' zero-mean noises as control variates: the same mean, a 2-5x smaller variance "
+        "(default on; docs/dsmc.md)",
+    )
+    return parser
+
+
 def add_ensemble_options(g, *, particles, realisations, seed=0, seed_help=None, dtype="float32"):
     """--particles, --realisations, --seed, --dtype, --progress of a command that runs a small DSMC ensemble
     beside its main (deterministic) job (mpemba, optimise)."""

@@ -61,8 +61,9 @@ def realisations_for_run(realisations: int, tau: float | None = None, alpha: flo
     enough that c_err/(2c) stays under ~0.4 x the run's statistical error of beta - 1 at a hump's extremum
     (`RATIO` x its steady-state estimate; a multiple of 64). With `alpha` (white thermostat: the run and
     the calibration both use their control variates, `energy_balance`) the run's error is smaller
-    (`RATIO_CONTROLLED`) and the calibration's variance is `energy_balance.variance_factor(alpha)` of the
-    plain one."""
+    (`RATIO_CONTROLLED`, measured at Fig. 3(b), alpha = 0.3) and the calibration's variance is
+    `energy_balance.variance_factor(alpha)` of the plain one (measured at the default `tau` and `dtau`: a
+    calibration sampled more coarsely than `DEFAULTS["dtau"]` is less precise than this sizing assumes)."""
     tau = DEFAULTS["tau"] if tau is None else float(tau)
     if not (tau > 0 and np.isfinite(tau)):
         raise ValueError(f"calibration-tau must be > 0, got {tau}")
@@ -119,12 +120,12 @@ class SteadySeries(NamedTuple):
     controls: np.ndarray
     control_names: tuple
 
-    def time_averaged_T(self):
+    def time_averaged_T(self, controlled: bool = True):
         """(mean, error, estimator) of the window's T in units of `Ts_th`: the time average per realisation,
-        then its mean over realisations, with the window's noises as control variates ("controlled"; a
-        window too short or too few realisations: "time_average")."""
+        then its mean over realisations, with the window's noises as control variates ("controlled"; not
+        `controlled`, or too few realisations: "time_average")."""
         X = self.T.mean(axis=1)
-        m, e, b, _ = controlled_mean(X, self.controls)
+        m, e, b, _ = controlled_mean(X, self.controls if controlled else np.zeros((X.size, 0)))
         return m, e, ("controlled" if np.any(b != 0) else "time_average")
 
 
@@ -255,8 +256,9 @@ def calibrate(
         # how c is estimated from the window: time averages with the collisions' and (white) the heating's
         # noise as control variates (energy_balance.py)
         c_estimator="controlled",
-    )  # 7: c_estimator (the window's noises as control variates: several times smaller c_err); 6: the CPU sync in blocks of realisations (its
-    # rounding); 5: majorant reset to G_MAX0 at every sync, new collision arithmetic (4: padded groups, majorant follows T)
+    )  # 7: c_estimator (the window's noises as control variates: several times smaller c_err), outputs every
+    # 0.125 tau; 6: the CPU sync in blocks of realisations (its rounding); 5: majorant reset to G_MAX0 at every
+    # sync, new collision arithmetic (4: padded groups, majorant follows T)
     if th.kind != "white":  # (white keeps its cache keys)
         settings.update(th.settings())
         if th.kind == "drag":

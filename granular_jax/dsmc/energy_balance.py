@@ -66,7 +66,9 @@ def heating_fluctuation(T_prev, T, gs2, dt, xi2, alpha, dim, particles):
 def collision_fluctuation(gs2, gq, alpha, dim, particles):
     """m_k of (eb-m), per realisation, in units of T: the interval's dissipation minus its expectation
     given the pairs drawn."""
-    return (1 - alpha**2) / (2 * dim * int(particles)) * (np.asarray(gs2, float) - mean_cos2(dim) * np.asarray(gq, float))
+    return (
+        (1 - alpha**2) / (2 * dim * int(particles)) * (np.asarray(gs2, float) - mean_cos2(dim) * np.asarray(gq, float))
+    )
 
 
 def controlled_mean(X, controls):
@@ -138,7 +140,7 @@ def controlled_temperatures(rec, alpha, dim, particles):
     if K == 0 or R < MIN_REALISATIONS or np.shape(gs2) != (R, K) or np.shape(gq) != (R, K):
         return None
     controls, names = [np.cumsum(collision_fluctuation(gs2, gq, alpha, dim, particles), axis=1)], ["collisions"]
-    if xi2 is not None:
+    if xi2 is not None and xi2 > 0:  # (xi = 0: no heating, Y would be float32 rounding, not zero-mean)
         dt = np.diff(np.concatenate([[0.0], np.asarray(t, float)]))
         prev = np.concatenate([np.asarray(T0, float)[:, None], T[:, :-1]], axis=1)
         controls.append(np.cumsum(heating_fluctuation(prev, T, gs2, dt[None, :], xi2, alpha, dim, particles), axis=1))

@@ -124,6 +124,7 @@ def _step(cfg: Config, state: Ensemble, alpha, xi2, rate, target, T_cross, n_sto
     o = 2 + 2 * d
     u_acc = rng.uniform(w[..., o + d - 1], dt)
     acc_raw = u_acc * g_max_k < gn  # before the prefix cut
+    g_acc = g_max_k  # the acceptance's majorant (adaptations below change g_max_k for the next candidates only)
     dv, cos_t = velocity_change(g, gn, [rng.uniform(w[..., o + k], dt) for k in range(d - 1)], alpha)
     vi_new = [jnp.where(acc_raw, x - y, x) for x, y in zip(vi, dv)]
     vj_new = [jnp.where(acc_raw, x + y, x) for x, y in zip(vj, dv)]
@@ -251,7 +252,7 @@ def _step(cfg: Config, state: Ensemble, alpha, xi2, rate, target, T_cross, n_sto
         n_viol=state.n_viol + jnp.sum(valid & viol, axis=1, dtype=jnp.int32),
         gs2=state.gs2 + jnp.sum(jnp.where(acc, gsig2, dt(0)), axis=1),
         # the expected gs2 of the same candidates given their pairs, / <cos^2 theta>: accepted with p = |g|/g_max
-        gq=state.gq + jnp.sum(jnp.where(valid, gn2 * gn / g_max_k, dt(0)), axis=1),
+        gq=state.gq + jnp.sum(jnp.where(valid, gn2 * gn / g_acc, dt(0)), axis=1),
     )
     done, t_stop = state.done, state.t_stop
     if cfg.noise and cfg.scheme == "kicks":

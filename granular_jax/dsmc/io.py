@@ -56,8 +56,12 @@ def save_run(path, *, programme, runner, records, calibration, result=None):
                 if rec.get(name) is not None:  # a3: records of engines that measure it; gs2 ...: the DSMC's
                     arrays[f"stage{k}_{name}"] = np.asarray(rec[name])
             if rec.get("gq") is not None:
-                desc[f"stage{k}_gs2"] = "per-realisation sum of (g.sigma_hat)^2 over each output interval's collisions (R, K)"
-                desc[f"stage{k}_gq"] = "per-realisation sum of |g|^3/g_max over each output interval's candidates (R, K)"
+                desc[f"stage{k}_gs2"] = (
+                    "per-realisation sum of (g.sigma_hat)^2 over each output interval's collisions (R, K)"
+                )
+                desc[f"stage{k}_gq"] = (
+                    "per-realisation sum of |g|^3/g_max over each output interval's candidates (R, K)"
+                )
                 desc[f"stage{k}_T_start"] = "per-realisation T at the stage start (R,)"
             desc[f"stage{k}_t"] = (
                 "per-realisation physical time from the stage start (R, K), grid in s"
@@ -141,7 +145,8 @@ def _experiment_parts(header):
         "settings": {k: v for k, v in header["settings"].items() if k not in _PER_RUN},
         "programme": header["programme"],
         "calibration": header.get("calibration"),
-        "stages (T_s or outputs)": header["stages"],
+        # (a stage's xi^2 follows from its T_s and the calibration's c; files saved before it was kept pool too)
+        "stages (T_s or outputs)": [{k: v for k, v in st.items() if k != "xi2"} for st in header["stages"]],
     }
 
 

@@ -41,11 +41,14 @@ def steady(
     thermostat=None,
     temperature=None,
     processes=None,
+    control_variates=True,
 ) -> SteadyResult:
     """Heated steady state: a2, a2_err, a3, a3_err, T, T_err with T in units of T_s of (1.11) (measured over `tau`
     after `relax_tau` of relaxation, both in the rescaled time (1.18)); also the bias-corrected a2, a3 and theory.
     `thermostat` (docs/thermostats.md): white (default), gaussian (at gamma_G = 1) or drag (at the first-Sonine
-    drive of `temperature`, default 1; at alpha = 1 the times are in units of 1/gamma). Returns a `SteadyResult`."""
+    drive of `temperature`, default 1; at alpha = 1 the times are in units of 1/gamma). `control_variates`: T with
+    the window's zero-mean noises as control variates (`dsmc.energy_balance`), else the plain time average.
+    Returns a `SteadyResult`."""
     t0 = time.perf_counter()
     r = make_runner(  # the engine's construction checks alpha, dim, N, R, dtype and scheme, once
         processes=processes,
@@ -80,7 +83,7 @@ def steady(
 
     ser = steady_series(r, tau=tau, relax_tau=relax_tau, dtau=dtau, T_s=temperature)
     T, a2, a3, Ts_th = ser.T, ser.a2, ser.a3, ser.Ts_th
-    Tm, Te, T_estimator = ser.time_averaged_T()
+    Tm, Te, T_estimator = ser.time_averaged_T(controlled=control_variates)
     am, ae = obs.mean_err(a2.mean(axis=1))
     a3m, a3e = obs.mean_err(a3.mean(axis=1))
     a2c = float(obs.bias_corrected_a2(am, dim, particles))

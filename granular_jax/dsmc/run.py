@@ -38,8 +38,8 @@ def execute(programme: Programme, runner: Runner, c: float | None, calibration_a
 
     Returns one record per stage run (the inserted relaxation of a `SteadyState` first):
     {"name", "T_s", "t", "T" (R, K), "a2" (R, K), "a3" (R, K), "s" (R, K), "gs2" (R, K), "gq" (R, K),
-    "t_end" (R,), "a2_start" (R,), "a3_start" (R,), "T_start" (R,), "xi2", "inserted"} (outputs only; see `granular_jax.dsmc.backend` for the
-    programme's semantics)."""
+    "t_end" (R,), "a2_start" (R,), "a3_start" (R,), "T_start" (R,), "xi2", "inserted"} (outputs only; see
+    `granular_jax.dsmc.backend` for the programme's semantics)."""
     return run_stages(programme, DSMCEngine(runner, c, calibration_at))
 
 
