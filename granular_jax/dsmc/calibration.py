@@ -52,8 +52,16 @@ KAPPA = 0.6
 # estimate (measured: Fig. 3(b), N = 1024, M = 16384: 8.8e-5 against 1.36e-4)
 RATIO = 0.26
 # the same with the run's own control variates (run_programme's default, white thermostat): the fitted
-# extremum's error is 0.32 of the steady-state estimate (measured: Fig. 3(b), N = 1024, M = 16384: 4.36e-5)
-RATIO_CONTROLLED = 0.4 * 0.32
+# extremum's error over the steady-state estimate, measured at the cooling programme to F = 0.01, N = 1024:
+# 0.32 at alpha = 0.3 (Fig. 3(b), M = 16384: 4.36e-5 against 1.36e-4) and 0.23 at alpha = 0.8 (Fig. 5,
+# M = 98304: 1.08e-5 against 4.75e-5); interpolated in alpha, held constant outside [0.3, 0.8]
+_CONTROLLED_RUN_ERROR = ((0.3, 0.32), (0.8, 0.23))
+
+
+def ratio_controlled(alpha) -> float:
+    """RATIO for a run with control variates: 0.4 x its extremum's error over the steady-state estimate."""
+    a, f = zip(*_CONTROLLED_RUN_ERROR)
+    return 0.4 * float(np.interp(float(alpha), a, f))
 
 
 def realisations_for_run(realisations: int, tau: float | None = None, alpha: float | None = None) -> int:
@@ -61,7 +69,7 @@ def realisations_for_run(realisations: int, tau: float | None = None, alpha: flo
     enough that c_err/(2c) stays under ~0.4 x the run's statistical error of beta - 1 at a hump's extremum
     (`RATIO` x its steady-state estimate; a multiple of 64). With `alpha` (white thermostat: the run and
     the calibration both use their control variates, `energy_balance`) the run's error is smaller
-    (`RATIO_CONTROLLED`, measured at Fig. 3(b), alpha = 0.3) and the calibration's variance is
+    (`ratio_controlled`, measured at alpha = 0.3 and 0.8) and the calibration's variance is
     `energy_balance.variance_factor(alpha)` of the plain one (measured at the default `tau` and `dtau`: a
     calibration sampled more coarsely than `DEFAULTS["dtau"]` is less precise than this sizing assumes)."""
     tau = DEFAULTS["tau"] if tau is None else float(tau)
@@ -70,7 +78,7 @@ def realisations_for_run(realisations: int, tau: float | None = None, alpha: flo
     if alpha is None:
         need = KAPPA * int(realisations) / (RATIO**2 * tau)
     else:
-        need = KAPPA * variance_factor(alpha) * int(realisations) / (RATIO_CONTROLLED**2 * tau)
+        need = KAPPA * variance_factor(alpha) * int(realisations) / (ratio_controlled(alpha) ** 2 * tau)
     return max(DEFAULTS["realisations"], 64 * int(-(-need // 64)))
 
 
