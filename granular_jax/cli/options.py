@@ -200,8 +200,8 @@ def add_control_variate_option(parser):
         action=argparse.BooleanOptionalAction,
         default=True,
         help="estimate <T> (kovacs: of every output after t_w, hence beta - 1; steady: T_s) with the heating's "
-        "and the collisions' zero-mean noises as control variates: the same mean, a 2-5x smaller variance "
-        "(default on; docs/dsmc.md)",
+        "and the collisions' zero-mean noises as control variates: the same mean, a 2-13x smaller variance "
+        "(measured: docs/dsmc.md, 'Control variates'; default on)",
     )
     return parser
 

@@ -35,7 +35,7 @@ __all__ = ["calibrate", "CALIBRATION_SEED", "DEFAULTS", "realisations_for_run"]
 
 CALIBRATION_SEED = 20140917
 # outputs every 0.125 tau: the controlled estimate's variance is 0.76 of that at 0.25 tau for ~10% more
-# time (docs/dsmc.md, "Calibration"); 2.5 tau of relaxation from a Maxwellian at the first-Sonine T_s
+# time (docs/dsmc.md, "Control variates"); 2.5 tau of relaxation from a Maxwellian at the first-Sonine T_s
 DEFAULTS = {"realisations": 256, "tau": 50.0, "relax_tau": 2.5, "dtau": 0.125}
 _MEMORY: dict[str, dict] = {}
 

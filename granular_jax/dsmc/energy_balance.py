@@ -30,7 +30,7 @@ linearising dE/dt = -lambda dE + noise, Y alone leaves the collisional share (1 
 of Var X (hard particles: Var_heat = zeta d T^2/N, Var_coll = (1 - alpha^2) Var_heat, the
 collision-weighted (g . sigma_hat)^2 being exponential), and M removes the acceptance's and the angle's
 part of the collisional noise, about 2/3 of it (at the default majorant 7.5 sqrt(T), Maxwellian g);
-what is left is the randomness of the pairs drawn. Measured factors: docs/dsmc.md, "Calibration".
+what is left is the randomness of the pairs drawn. Measured factors: docs/dsmc.md, "Control variates".
 """
 
 from __future__ import annotations
@@ -102,7 +102,7 @@ def controlled_mean(X, controls):
 MIN_REALISATIONS = 64
 
 # 1 - R^2 of the calibration with both controls (steady state, 50 tau sampled every 0.125 tau; N = 1024,
-# d = 2, 512 realisations unless said), measured (docs/dsmc.md, "Calibration"): alpha = 0: 0.165; 0.3: 0.130,
+# d = 2, 512 realisations unless said), measured (docs/dsmc.md, "Control variates"): alpha = 0: 0.165; 0.3: 0.130,
 # 0.160 (N = 64), 0.163 (d = 3, 20 tau); 0.8: 0.097; 0.95: 0.077 (10 tau). Each is +-10% (R = 256-512); the
 # sizing takes the largest near alpha, with a margin of 1.15
 _MEASURED = ((0.0, 0.165), (0.3, 0.163), (0.8, 0.097), (0.95, 0.077))

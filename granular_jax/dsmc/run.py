@@ -116,7 +116,8 @@ def run_programme(
 
     - `control_variates`: <T> of each output with the final stage's heating fluctuation (white thermostat)
       and collisional noise as control variates (`granular_jax.dsmc.energy_balance`: zero mean, so the same
-      expectation; the variance of beta - 1 about halves at a hump's extremum); False: the plain mean.
+      expectation; the variance of beta - 1 at a hump's extremum falls to 0.1-0.2 of the plain one,
+      docs/dsmc.md); False: the plain mean.
 
     beta - 1 = sqrt(T_s / <T>) - 1 from ensemble-mean T; `beta_minus_1_err` is the jackknife error
     combined with c_err/(2c); `extremum` from a fit with bootstrap errors; A2_ini = a2(t_w)/a2_s from
