@@ -98,7 +98,9 @@ def controlled_mean(X, controls):
 
 
 # Fewer realisations than this: no control variates in a run's curves (the fitted coefficients' O(p/R) noise
-# and the residual's R - 1 - p degrees of freedom would matter; tiny test runs keep the plain mean)
+# and the residual's R - 1 - p degrees of freedom would matter; tiny test runs keep the plain mean). The
+# jackknife and bootstrap of Z treat b as fixed, which understates the variance by about 2p/R: 6% at R = 64,
+# under 1% from R = 512.
 MIN_REALISATIONS = 64
 
 # 1 - R^2 of the calibration with both controls (steady state, 50 tau sampled every 0.125 tau; N = 1024,
