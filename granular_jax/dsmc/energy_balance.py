@@ -130,8 +130,8 @@ def controlled_temperatures(rec, alpha, dim, particles):
 
     `rec`: a stage record (`backend`: "T", "gs2", "gq", "t", "T_start", "xi2"), on a time grid with every
     sync an output (the record's sums then cover the whole stage). The heating's control needs "xi2" (white
-    thermostat). Returns (Z, 1 - R_k^2 (K,), names of the controls used), or None where neither is known
-    (no "gq": a saved run from before; an s grid; no T_start).
+    thermostat and xi > 0). Returns (Z, 1 - R_k^2 (K,), names of the controls used), or None where neither is
+    known (no "gq": a saved run from before; an s grid; no T_start) or with fewer than `MIN_REALISATIONS`.
     """
     T, gs2, gq, t = rec.get("T"), rec.get("gs2"), rec.get("gq"), rec.get("t")
     xi2, T0 = rec.get("xi2"), rec.get("T_start")
