@@ -363,6 +363,17 @@ def stored_ode(r):
     }
 
 
+def saved_curve(path):
+    """A saved run's kurtosis decay: (decay, per-realisation a2 (M, n), mean curve, its SE, seed, label)."""
+    from granular_jax.dsmc.io import kurtosis_decay
+
+    d = kurtosis_decay(path)
+    R = d.a2
+    a2, a2e = R.mean(0), R.std(0, ddof=1) / math.sqrt(R.shape[0])
+    seed = d.seeds[0]
+    return d, R, a2, a2e, seed, f"saved run, N = {d.particles} x {R.shape[0]}, seed {seed}"
+
+
 def run_ode(path, seed):
     from granular_jax.fit import fit_B_saved_run
 
@@ -475,14 +486,8 @@ def main(argv=None):
         )
         e["_curve"] = {"tau": tau.tolist(), "a2": a2.tolist(), "a2_err": a2e.tolist()}
         entries.append(e)
-    from granular_jax.dsmc.io import kurtosis_decay
-
     for path in args.runs:
-        d = kurtosis_decay(path)
-        R = d.a2
-        a2, a2e = R.mean(0), R.std(0, ddof=1) / math.sqrt(R.shape[0])
-        seed = d.seeds[0]
-        label = f"saved run, N = {d.particles} x {R.shape[0]}, seed {seed}"
+        d, R, a2, a2e, seed, label = saved_curve(path)
         e = analyse_curve(
             label,
             d.tau,
