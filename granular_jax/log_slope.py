@@ -185,6 +185,9 @@ def _check_options(tau, window, a2_steady, a2_steady_err, weights, cut):
         raise ValueError(f"window must have tau_lo < tau_hi, got {window}")
     if hi < tau[0] or lo > tau[-1]:
         raise ValueError(f"window {window} lies outside the data (tau in [{tau[0]}, {tau[-1]}])")
+    n_in = int(np.sum((tau >= lo) & (tau <= hi)))
+    if n_in < 3:  # a line needs 3 points to have an error: say it is the window, not the noise
+        raise ValueError(f"window {window} holds {n_in} output time(s); the log-slope needs at least 3")
     return lo, hi
 
 
@@ -231,6 +234,8 @@ def log_slope_B(
     lo, hi = _check_options(tau, window, a2_steady, a2_steady_err, weights, cut)
     in_window = (tau >= lo) & (tau <= hi)
     a2s, a2s_err = float(a2_steady), float(a2_steady_err)
+    if a2[0] == a2s:  # no distance from a2_s at t_w: ln|a2 - a2_s| is -inf there, nothing decays
+        raise ValueError(f"a2(t_w) equals a2_steady ({a2s}): there is no decay of a2 - a2_s to fit")
     sign = 1 if a2[0] >= a2s else -1  # the side of a2_s the decay starts on (a2 < a2_s at alpha = 0.8)
     opts = dict(weights=weights, cut=cut, bias_correction=bias_correction)
 

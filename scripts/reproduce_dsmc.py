@@ -139,10 +139,33 @@ def summarise(path, *, wall=None, window=None, n_bootstrap=200):
     cal = res.meta["calibration"]
     a2_ini_meas = float(res.a2[0])
     raw = np.asarray(theory.hump(res.tau, a2h_th, a2s_th, B_th))
-    # The paper's route (Fig. 4 inset): the log-slope of a2 - a2_s with a2_s from (1.10), not measured.
+    # The paper's estimator (Fig. 4 inset, (2.8b)): the log-slope of a2 - a2_s at its defaults (a2_s the
+    # calibration's, log_slope.py), and with (1.10)'s a2_s (its largest systematic); bootstrap errors
     from granular_jax.fit import decay_from_saved_runs, fit_exponential
+    from granular_jax.log_slope import log_slope_B
 
     tau_d, per_r, _ = decay_from_saved_runs(paths)
+    log_slope = {}
+    for name, a2s_used, a2s_err in (
+        ("calibration", cal["a2_steady"], cal["a2_steady_err"]),
+        ("(1.10)", a2s_th, 0.0),
+    ):
+        try:
+            f = log_slope_B(
+                tau_d,
+                per_r,
+                a2_steady=a2s_used,
+                a2_steady_err=a2s_err,
+                alpha=alpha,
+                dim=dim,
+                n_bootstrap=n_bootstrap,
+                seed=boot_seed,
+            )
+            log_slope[name] = (f.B, f.B_err, f.n_points)
+        except ValueError as e:  # fewer than 3 points above the cut
+            print(f"alpha = {alpha} (log-slope, a2_s {name}): {e}", file=sys.stderr)
+            log_slope[name] = (None, None, 0)
+    # kept for older readers: the first, data-decided pass against (1.10)'s a2_s, independent-points error
     m_d, e_d = per_r.mean(0), per_r.std(0, ddof=1) / math.sqrt(per_r.shape[0])
     sel = tau_d <= 3.0 / (4 * float(theory.B_explicit(alpha, dim)))
     B_log_th, B_log_th_err = fit_exponential(
@@ -190,6 +213,13 @@ def summarise(path, *, wall=None, window=None, n_bootstrap=200):
         "chi2_dof_calibrated_a2s": fit_cal.chi2_dof if fit_cal else None,
         "runs_pooled": len(paths),
         "B_exponential": fit.B_exponential if fit else None,
+        "B_log_slope": log_slope["calibration"][0],
+        "B_log_slope_err": log_slope["calibration"][1],
+        "B_log_slope_points": log_slope["calibration"][2],
+        "B_log_slope_1_10_a2s": log_slope["(1.10)"][0],
+        "B_log_slope_1_10_a2s_err": log_slope["(1.10)"][1],
+        # the old "paper's route" column: fit_exponential (data-decided cut and weights, no bias
+        # correction) against (1.10)'s a2_s, independent-points error (low by ~2x: correlated tau points)
         "B_log_slope_theory_a2s": B_log_th,
         "B_log_slope_theory_a2s_err": B_log_th_err,
         "chi2_dof": fit.chi2_dof if fit else None,
@@ -306,33 +336,26 @@ def plot_a2_decay(r, path):
 
 
 def table1_markdown(results):
+    """Table I's rows: the ODE fit (1.17) (a2_s fitted; a2_s the calibration's), the paper's log-slope (2.8b)
+    at its defaults and with (1.10)'s a2_s (bootstrap errors), the paper's B_DSMC and the theories."""
     lines = [
-        "| alpha | B from DSMC (here, a2_s fitted) | B, a2_s from the calibration | B, paper's route (log-slope, a2_s of (1.10)) | B from DSMC (paper) | B from (1.15) | B from (eq:B) | (here - paper) / sigma | N x M |",  # noqa: E501 (a message or table row read whole)
-        "|---|---|---|---|---|---|---|---|---|",
+        "| alpha | ODE fit, a2_s fitted | ODE fit, a2_s calibration | **log-slope, defaults** "
+        "| log-slope, a2_s of (1.10) | B from DSMC (paper) | B from (1.15) | B from (eq:B) "
+        "| (log-slope - paper) / sigma | N x M |",
+        "|---|---|---|---|---|---|---|---|---|---|",
     ]
+
+    def pm(r, k):
+        return f"{r[k]:.3f} ± {r[k + '_err']:.3f}" if r.get(k) is not None and r.get(k + "_err") is not None else ""
+
     for r in results:
         p = r["B_paper_dsmc"]
-        if r["B_fit"] is None:
-            lines.append(
-                f"| {r['alpha']} | fit failed | | | {p} | {r['B_gmt12']:.3f} | {r['B_eqB']:.3f} | | {r['particles']} x {r['realisations']} |"  # noqa: E501 (a message or table row read whole)
-            )
-            continue
-        pull = f"{(r['B_fit'] - p) / r['B_fit_err']:+.1f}" if p is not None else ""
+        ls, ls_err = r.get("B_log_slope"), r.get("B_log_slope_err")
+        pull = f"{(ls - p) / ls_err:+.1f}" if p is not None and ls is not None and ls_err else ""
         lines.append(
-            f"| {r['alpha']} | {r['B_fit']:.3f} ± {r['B_fit_err']:.3f} | "
-            + (
-                f"{r['B_fit_calibrated_a2s']:.3f} ± {r['B_fit_calibrated_a2s_err']:.3f}"
-                if r.get("B_fit_calibrated_a2s")
-                else ""
-            )
-            + " | "
-            + (
-                f"{r['B_log_slope_theory_a2s']:.3f} ± {r['B_log_slope_theory_a2s_err']:.3f}"
-                if r.get("B_log_slope_theory_a2s")
-                else ""
-            )
-            + f" | {p if p is not None else ''} | {r['B_gmt12']:.3f} | "
-            f"{r['B_eqB']:.3f} | {pull} | {r['particles']} x {r['realisations']} |"
+            f"| {r['alpha']} | {pm(r, 'B_fit') or 'fit failed'} | {pm(r, 'B_fit_calibrated_a2s')} | "
+            f"{pm(r, 'B_log_slope')} | {pm(r, 'B_log_slope_1_10_a2s')} | {p if p is not None else ''} | "
+            f"{r['B_gmt12']:.3f} | {r['B_eqB']:.3f} | {pull} | {r['particles']} x {r['realisations']} |"
         )
     return "\n".join(lines) + "\n"
 

@@ -192,6 +192,9 @@ def analyse_curve(label, tau, a2, a2_err, cal, alpha, particles, realisations, o
         ls = log_slope_B(tau, a2=a2, a2_err=a2_err, **kw, systematics=True)
         ls_th = log_slope_B(tau, a2=a2, a2_err=a2_err, a2_steady=float(theory.a2_steady(alpha, 2)), alpha=alpha)
     win = ls.window
+    # dB/da2_s x its error: in a saved run's bootstrap (a fresh a2_s per resample), not in a mean curve's
+    # independent-points error, so a stored curve adds it (summary); shared by ensembles of one calibration
+    Bp, Bm = (log_slope_B(tau, a2=a2, a2_err=a2_err, a2_steady=a2s + h, alpha=alpha).B for h in (a2s_err, -a2s_err))
     out = {
         "label": label,
         "alpha": alpha,
@@ -205,6 +208,7 @@ def analyse_curve(label, tau, a2, a2_err, cal, alpha, particles, realisations, o
         "a2_ini": float(a2[0]),
         "ode": ode,
         "log_slope": ls.to_dict(),
+        "log_slope_a2s_error_term": abs(Bp - Bm) / 2,
         "log_slope_1_10_a2s": {
             "B": ls_th.B,
             "B_err": ls_th.B_err,
@@ -275,7 +279,9 @@ def summary(entries):
     """Table I's rows: per alpha, the stored N = 10^4 (alpha = 0, 0.3) or pooled (0.8) curve, with the saved
     runs of the same alpha and N combined in (independent ensembles). A stored curve's log-slope and
     curvature errors are its independent-points errors times the bootstrap/independent ratio that a saved
-    run of the same alpha measured (alpha = 0 has no run: the ratio of alpha = 0.3 at N = 10^4 is used)."""
+    run of the same alpha measured (alpha = 0 has no run: the ratio of alpha = 0.3 at N = 10^4 is used);
+    the log-slope's error then gets the calibrated a2_s's term (dB/da2_s x its error) once, since the
+    saved runs reuse the stored curve's calibration."""
     runs = {e["alpha"]: e for e in entries if e["per_realisation"]}
     ratio = {
         a: {
@@ -293,8 +299,11 @@ def summary(entries):
         r = ratio.get(a) or ratio.get(0.3) or none
         same = [e for e in entries if e["per_realisation"] and e["alpha"] == a and e["particles"] == st["particles"]]
         ls = st["log_slope"]
+        # the curves' errors without the shared a2_s term (the runs reuse the stored curve's calibration),
+        # combined by inverse variance, then that term added once
+        a2s_term = st["log_slope_a2s_error_term"]
         ls_vals = [(ls["B"], ls["B_err_independent"] * r["log_slope"])] + [
-            (e["log_slope"]["B"], e["log_slope"]["B_err"]) for e in same
+            (e["log_slope"]["B"], math.sqrt(max(e["log_slope"]["B_err"] ** 2 - a2s_term**2, 0.0)) or None) for e in same
         ]
         th = st["log_slope_1_10_a2s"]
         th_vals = [(th["B"], th["B_err_independent"] * r["log_slope_1_10"])] + [
@@ -319,7 +328,8 @@ def summary(entries):
                 "error_ratio_used": r,
                 "ode_calibrated_a2s": _wmean(ode_vals),
                 "ode_free_a2s": _wmean(free_vals),
-                "log_slope_default": _wmean(ls_vals),
+                "log_slope_default": (lambda b, e: (b, math.sqrt(e**2 + a2s_term**2)))(*_wmean(ls_vals)),
+                "log_slope_a2s_error_term": a2s_term,
                 "log_slope_1_10_a2s": _wmean(th_vals),
                 "window": win,
                 "systematics_spread_headline_curve": {

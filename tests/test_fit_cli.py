@@ -51,6 +51,9 @@ def test_fit_b_from_saved_run(runs, tmp_path, capsys):
     assert d["B"] > 0 and d["B_err"] > 0 and d["error_method"].startswith("bootstrap")
     assert d["window"][0] == 0.0 and abs(d["window"][1] - 3 / (4 * d["B_eqB"])) < 1e-12
     assert not d["a2_steady_fixed"] and d["a2_steady_source"] == "fitted"
+    # the default method is the ODE fit: B, B_err are its own, the a2_s used is the fitted one, no log-slope
+    assert d["method"] == "ode" and d["log_slope"] is None
+    assert (d["B"], d["B_err"]) == (d["B_ode"], d["B_ode_err"]) and d["a2_steady_used"] == d["a2_steady_fit"]
     # a file that is not a saved run: one line, exit 2
     bad = tmp_path / "bad.npz"
     bad.write_bytes(b"nope")

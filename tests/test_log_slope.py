@@ -188,5 +188,10 @@ def test_bad_input():
         ls.log_slope_B(TAU, R, a2_steady=A2S, window=(0.9, 1.0))
     with pytest.raises(ValueError, match="a2_steady must be finite"):
         ls.log_slope_B(TAU, R, a2_steady=float("nan"))
+    # the two ways to have nothing to fit, each named: a window between the outputs, no distance at t_w
+    with pytest.raises(ValueError, match="holds 1 output time"):
+        ls.log_slope_B(TAU, R, a2_steady=A2S, window=(0.51, 0.54))
+    with pytest.raises(ValueError, match="a2\\(t_w\\) equals a2_steady"):
+        ls.log_slope_B(TAU, R, a2_steady=float(R.mean(0)[0]))
     with pytest.raises(ValueError, match="width"):
         ls.local_slope_B(TAU, R, a2_steady=A2S, width=2.0)

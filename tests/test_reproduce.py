@@ -22,5 +22,8 @@ def test_reproduce_dsmc_quick(tmp_path):
     assert p.returncode == 0, p.stderr[-2000:]
     res = json.load(open(tmp_path / "results.json"))["results"][0]
     assert res["alpha"] == 0.3 and len(res["tau"]) == 16
+    # the paper's log-slope (2.8b) beside the ODE fit: a rate with a bootstrap error, or None with the reason
+    for k in ("B_log_slope", "B_log_slope_1_10_a2s"):
+        assert k in res and (res[k] is None or (res[k] > 0 and res[k + "_err"] > 0)), (k, res.get(k))
     assert (tmp_path / "table1.md").read_text().count("|") > 10
     assert (tmp_path / "fig3_humps.png").stat().st_size > 1000

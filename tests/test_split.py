@@ -4,6 +4,7 @@ lost part computes only that part, and the runs it cannot split are refused in o
 
 import json
 import os
+import sys
 
 import numpy as np
 import pytest
@@ -109,6 +110,52 @@ def test_a_rerun_computes_only_the_missing_part(cluster, tmp_path, monkeypatch):
     # every part on disk: nothing runs
     run_split(PROG, splits=3, out=str(out), **RUN)
     assert len(ran) == 1
+
+
+def _dies_on_part_two(programme, kw, first, n, c):
+    """A part whose worker process dies (as under the OOM killer), the others as usual: sent to the workers
+    by value (cloudpickle), since they cannot import this test module."""
+    if first == part_ranges(6, 3)[1][0]:
+        os._exit(1)
+    return split._run_part(programme, kw, first, n, c)
+
+
+def test_a_killed_worker_keeps_the_other_parts_and_the_rerun_computes_only_its_part(tmp_path, monkeypatch):
+    """A real worker death, not a deleted file: the scheduler gives up on the part at once
+    (allowed-failures 0, so no retries that would die too), the run fails with one line naming the part and
+    what to do, the other parts are on disk, and the same call afterwards computes only the lost part."""
+    distributed = pytest.importorskip("distributed")
+    import cloudpickle
+    import dask
+
+    monkeypatch.setenv("GRANULAR_JAX_CORES_HINT", "0")
+    cloudpickle.register_pickle_by_value(sys.modules[__name__])
+    out = tmp_path / "run.npz"
+    try:
+        with dask.config.set({"distributed.scheduler.allowed-failures": 0}):
+            with distributed.LocalCluster(
+                n_workers=2, threads_per_worker=1, processes=True, dashboard_address=None
+            ) as c:
+                monkeypatch.setattr(split, "_run_part", _dies_on_part_two)
+                with pytest.raises(split.SplitError, match=r"part 1 failed \(KilledWorker.*rerun the same command"):
+                    run_split(PROG, splits=3, out=str(out), scheduler="dask", dask_address=c.scheduler_address, **RUN)
+    finally:
+        cloudpickle.unregister_pickle_by_value(sys.modules[__name__])
+    monkeypatch.undo()  # the real part function again
+    folder = f"{out}.parts"
+    kept = sorted(os.listdir(folder))
+    assert [n.rsplit("-", 1)[1] for n in kept] == ["0.npz", "2.npz"]  # part 1 lost, parts 0 and 2 stored
+    ran = []
+    real = split._run_part
+
+    def counted(programme, kw, f, n, c):
+        ran.append((f, n))
+        return real(programme, kw, f, n, c)
+
+    monkeypatch.setattr(split, "_run_part", counted)
+    again = run_split(PROG, splits=3, out=str(out), **RUN)
+    assert ran == [part_ranges(6, 3)[1]]
+    assert _untimed(again.to_dict()) == _untimed(run_programme(PROG, **RUN).to_dict())
 
 
 def test_a_corrupted_part_file_is_refused_not_silently_recomputed(tmp_path):
