@@ -52,6 +52,18 @@ def _same_saved_runs(a, b):
     assert ha == hb
 
 
+def _count_parts(monkeypatch):
+    """Let `run_split` record the (first, n) of every part it computes in this process: the list returned."""
+    ran, real = [], split._run_part
+
+    def counted(programme, kw, f, n, c):
+        ran.append((f, n))
+        return real(programme, kw, f, n, c)
+
+    monkeypatch.setattr(split, "_run_part", counted)
+    return ran
+
+
 def test_part_ranges_tile_the_realisations():
     assert part_ranges(6, 3) == [(0, 2), (2, 2), (4, 2)]
     assert part_ranges(7, 3) == [(0, 3), (3, 2), (5, 2)]
@@ -95,14 +107,7 @@ def test_a_rerun_computes_only_the_missing_part(cluster, tmp_path, monkeypatch):
     assert _untimed(again.to_dict()) == _untimed(first.to_dict())
 
     # the same in this process, counted: only the missing part runs
-    ran = []
-    real = split._run_part
-
-    def counted(programme, kw, f, n, c):
-        ran.append((f, n))
-        return real(programme, kw, f, n, c)
-
-    monkeypatch.setattr(split, "_run_part", counted)
+    ran = _count_parts(monkeypatch)
     os.unlink(os.path.join(folder, names[2]))
     serial = run_split(PROG, splits=3, out=str(out), **RUN)
     assert ran == [part_ranges(6, 3)[int(names[2].rsplit("-", 1)[1].split(".")[0])]]
@@ -145,14 +150,7 @@ def test_a_killed_worker_keeps_the_other_parts_and_the_rerun_computes_only_its_p
     folder = f"{out}.parts"
     kept = sorted(os.listdir(folder))
     assert [n.rsplit("-", 1)[1] for n in kept] == ["0.npz", "2.npz"]  # part 1 lost, parts 0 and 2 stored
-    ran = []
-    real = split._run_part
-
-    def counted(programme, kw, f, n, c):
-        ran.append((f, n))
-        return real(programme, kw, f, n, c)
-
-    monkeypatch.setattr(split, "_run_part", counted)
+    ran = _count_parts(monkeypatch)
     again = run_split(PROG, splits=3, out=str(out), **RUN)
     assert ran == [part_ranges(6, 3)[1]]
     assert _untimed(again.to_dict()) == _untimed(run_programme(PROG, **RUN).to_dict())
