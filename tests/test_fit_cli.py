@@ -274,4 +274,7 @@ def test_reproduce_script_pools_runs_of_one_experiment(runs, tmp_path):
     r = rd.summarise(groups[0], n_bootstrap=20)
     assert r["runs_pooled"] == 2 and r["realisations"] == 1024 and r["seed"] == list(SEEDS)
     assert r["B_fit"] > 0 and r["B_fit_calibrated_a2s"] > 0 and len(r["beta_minus_1"]) == 21
-    assert "a2_s from the calibration" in rd.table1_markdown([r])
+    # Table I's row: both ODE fits and the paper's log-slope (2.8b) with its bootstrap error, on the pool
+    md = rd.table1_markdown([r])
+    assert "ODE fit, a2_s calibration" in md and "log-slope, defaults" in md
+    assert r["B_log_slope"] > 0 and r["B_log_slope_err"] > 0 and f"{r['B_log_slope']:.3f} ± " in md
