@@ -1,0 +1,45 @@
+"""scripts/heating_start_control.py on a tiny R = infinity heating run: T(t_w) - F regressed out of each output.
+
+At t_w the adjusted T is F in every realisation (the regression's coefficient is 1 there: T(t_w) is its own
+control), so beta - 1 is 0 there with only the calibration's error; at early times the control removes most
+of the variance (the kick's spread of T(t_w) dominates it), and its weight decays as T relaxes."""
+
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from granular_jax.cli import main
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "scripts"))
+from heating_start_control import analyse  # noqa: E402
+
+
+@pytest.fixture(scope="module")
+def heating_run(tmp_path_factory):
+    out = tmp_path_factory.mktemp("heat") / "heat.npz"
+    with pytest.MonkeyPatch.context() as mp:
+        mp.setenv("GRANULAR_JAX_CACHE", "")
+        argv = (
+            "kovacs --engine dsmc --alpha 0.8 --protocol heating --particles 64 --realisations 256 --tau-max 1 "
+            "--outputs 11 --calibration-realisations 64 --calibration-tau 2 --no-progress --json"
+        ).split()
+        assert main([*argv, "--out", str(out)]) == 0
+    return str(out)
+
+
+def test_the_start_control_fixes_t_w_and_removes_the_early_spread(heating_run, capsys):
+    capsys.readouterr()
+    r = analyse(heating_run, n_boot=10)
+    b, left = np.asarray(r["b"]), np.asarray(r["variance_left"])
+    assert r["realisations"] == 256 and r["F"] == 2.0
+    assert b[0] == pytest.approx(1.0, abs=1e-6) and left[0] < 1e-8  # T(t_w) is its own control
+    assert abs(r["beta_minus_1_start_controlled"][0]) < 1e-6
+    # tau = 0.1: T still remembers T(t_w) (b ~ 0.7 at alpha = 0.8 in the 98304-realisation run); with 256
+    # realisations b's standard error is ~0.05, so 0.4 < b < 1 and less than half the variance left hold
+    # with a wide margin, and b falls with tau (0.05 at tau = 1 in the large run)
+    assert 0.4 < b[1] < 1.0 and left[1] < 0.5
+    assert b[-1] < b[1]
+    # the adjusted errors are smaller where the control bites
+    assert r["beta_minus_1_err_start_controlled"][1] < r["beta_minus_1_err"][1]
