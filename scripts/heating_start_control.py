@@ -25,23 +25,16 @@ import numpy as np
 
 
 def analyse(path, n_boot=200):
-    from granular_jax import theory
-    from granular_jax.dsmc.energy_balance import controlled_mean, controlled_temperatures
-    from granular_jax.dsmc.ensemble import kovacs_statistics
-    from granular_jax.dsmc.io import load_runs_pooled
+    from granular_jax.dsmc.energy_balance import controlled_mean
+    from granular_jax.dsmc.ensemble import kovacs_statistics, pooled_final_stage
 
-    headers, arrays, k = load_runs_pooled([path])
+    tau, Z, rec, arrays, headers, k = pooled_final_stage([path])  # T with the run's own control variates
     h = headers[0]
-    st, stage = h["settings"], h["stages"][k]
-    T_s = stage["T_s"]  # the final drive's steady T: the kick's target F
-    t = arrays[f"stage{k}_t"]
-    tau = theory.tau_of_t(t, T_s, st["alpha"], st["dim"])
-    rec = {n: arrays.get(f"stage{k}_{n}") for n in ("T", "gs2", "gq", "T_start")}
-    rec.update(t=t, xi2=stage.get("xi2"))
+    st = h["settings"]
+    T_s = h["stages"][k]["T_s"]  # the final drive's steady T: the kick's target F
     if rec["T_start"] is None:
         raise SystemExit(f"{path}: no per-realisation T_start (a run saved before control variates)")
-    cv = controlled_temperatures(rec, st["alpha"], st["dim"], st["particles"])
-    Z = np.asarray(rec["T"], float) if cv is None else cv[0]
+    Z = np.asarray(Z, float)
     x0 = np.asarray(rec["T_start"], float) - T_s  # T(t_w) - F: mean zero by the kick's construction
     Z2, b, left = Z.copy(), np.zeros(Z.shape[1]), np.ones(Z.shape[1])
     for j in range(Z.shape[1]):
@@ -63,7 +56,6 @@ def analyse(path, n_boot=200):
         "tau": tau.tolist(),
         "b": b.tolist(),
         "variance_left": left.tolist(),
-        "run_controls": None if cv is None else cv[2],
         "beta_minus_1": plain["beta_minus_1"].tolist(),
         "beta_minus_1_err": plain["beta_minus_1_err"].tolist(),
         "extremum": plain["extremum"],

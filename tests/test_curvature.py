@@ -29,9 +29,9 @@ def curve(c2, seed, se=SE):
 
 @pytest.mark.parametrize("c2_true", [0.0, -1.0])
 def test_curvature_recovers_c2_with_its_error(c2_true):
-    # 100 seeds: mean pull within 3/sqrt(100) = 0.3 of zero (bias below a third of the error), pull
-    # scatter within [0.7, 1.3] (the chi-square band of 100 draws is about 1 +- 0.14, widened for the
-    # cut's and weights' dependence on the noise)
+    # 100 seeds: mean pull within 3/sqrt(100) = 0.3 of zero (3 sigma; bias below a third of the error), pull
+    # scatter within [0.7, 1.3] (the sample SD of 100 standard normals is 1 +- 0.07: about 4 sigma, left for
+    # the cut's and weights' dependence on the noise, which makes the quadratic's own error approximate)
     pulls = []
     for seed in range(100):
         a2, e = curve(c2_true, seed)

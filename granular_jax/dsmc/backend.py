@@ -142,9 +142,8 @@ class DSMCEngine(Engine):
             "inserted": inserted,
             "a2_start": np.asarray(r.a2, float).copy(),
             "a3_start": np.asarray(r.a3, float).copy(),
-            "T_start": None
-            if r.T is None
-            else np.asarray(r.T, float).copy(),  # (after a rescale or kick at t_w: the energy balance's T_0)
+            # after a rescale or kick at t_w: the energy balance's T_0
+            "T_start": None if r.T is None else np.asarray(r.T, float).copy(),
         }
         self._bar = progress_bar(r.progress, stage.name or "stage")
         return rec

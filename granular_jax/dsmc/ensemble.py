@@ -98,11 +98,10 @@ def kovacs_statistics(tau, T, a2, T_s, cal, *, dim, particles, a2_w=None, n_boot
     }
 
 
-def pooled_statistics(paths, *, n_boot=100, control_variates=True):
-    """`kovacs_statistics` of several saved runs of one experiment (different seeds) as one ensemble, with the
-    final stage's control variates (`energy_balance.controlled_temperatures`) where every run saved them.
-
-    Returns (tau, statistics, headers); the final stage must be on a time grid (tau (K,))."""
+def pooled_final_stage(paths, *, control_variates=True):
+    """The final stage of several saved runs of one experiment as one ensemble: (tau (K,), T (R, K) -- with the
+    stage's control variates (`energy_balance.controlled_temperatures`) where every run saved them and
+    `control_variates` --, its stage record (T, gs2, gq, T_start, t, xi2), arrays, headers, stage index k)."""
     from .. import theory
     from .io import load_runs_pooled
 
@@ -114,16 +113,26 @@ def pooled_statistics(paths, *, n_boot=100, control_variates=True):
     if np.ndim(t) != 1:
         raise ValueError("pooling runs on a grid in collisions per particle is not supported: use time grids")
     tau = theory.tau_of_t(t, T_s, st["alpha"], st["dim"])
-    T = arrays[f"stage{k}_T"]
     xi2 = [hh["stages"][k].get("xi2") for hh in headers]
     rec = {n: arrays.get(f"stage{k}_{n}") for n in ("T", "gs2", "gq", "T_start")}
     rec.update(t=t, xi2=xi2[0] if all(x is not None and x == xi2[0] for x in xi2) else None)
     cv = controlled_temperatures(rec, st["alpha"], st["dim"], st["particles"]) if control_variates else None
+    return tau, (rec["T"] if cv is None else cv[0]), rec, arrays, headers, k
+
+
+def pooled_statistics(paths, *, n_boot=100, control_variates=True):
+    """`kovacs_statistics` of several saved runs of one experiment (different seeds) as one ensemble, with the
+    final stage's control variates (`energy_balance.controlled_temperatures`) where every run saved them.
+
+    Returns (tau, statistics, headers); the final stage must be on a time grid (tau (K,))."""
+    tau, T, _, arrays, headers, k = pooled_final_stage(paths, control_variates=control_variates)
+    h = headers[0]
+    st = h["settings"]
     stats = kovacs_statistics(
         tau,
-        T if cv is None else cv[0],
+        T,
         arrays[f"stage{k}_a2"],
-        T_s,
+        h["stages"][k]["T_s"],
         h.get("calibration"),
         dim=st["dim"],
         particles=st["particles"],
