@@ -121,6 +121,27 @@ def test_log_bias_mimics_a_rising_local_slope_and_the_correction_removes_it():
     assert abs(corrected[:, early].mean() - B_TRUE) < 3 * corrected[:, early].mean(1).std(ddof=1) / math.sqrt(1000)
 
 
+@pytest.mark.parametrize("weights", ls.WEIGHTS)
+def test_bias_correction_is_the_default_and_adds_back_s2_over_2mu2(weights):
+    """The default suite's guard of the correction (the slow test above shows why it is needed): on an
+    exact exponential given a large stated SE, the uncorrected fit is exact and the default one is the
+    corrected one, shifted by the weighted slope of the added s^2/(2 mu^2) -- the line's own passes take mu
+    from the fitted line, not the exact curve, a second-order difference (measured 0.6% and 3% of the shift)."""
+    a2 = A2S + DA2 * np.exp(-4 * B_TRUE * TAU)
+    err = np.full_like(TAU, DA2 * np.exp(-4 * B_TRUE * 0.4) / 4)  # |a2 - a2_s| = 4 SE at tau = 0.4: the cut keeps all
+    kw = dict(a2=a2, a2_err=err, a2_steady=A2S, window=(0.0, 0.4), weights=weights)
+    default, off = ls.log_slope_B(TAU, **kw), ls.log_slope_B(TAU, bias_correction=False, **kw)
+    assert default.bias_correction and default.n_points == 17
+    assert off.B == pytest.approx(B_TRUE, rel=1e-9)
+    keep = TAU <= 0.4 + 1e-12
+    mu = (a2 - A2S)[keep]
+    w = (mu / err[keep]) ** 2 if weights == "inverse-variance" else np.ones(keep.sum())
+    added_slope = np.polyfit(TAU[keep], err[keep] ** 2 / (2 * mu**2), 1, w=np.sqrt(w))[0]
+    predicted = -added_slope / 4  # B = -slope/4; the added term rises with tau, so B falls
+    assert predicted < -3e-3  # 0.004 / 0.014: far beyond rounding
+    assert default.B - off.B == pytest.approx(predicted, rel=0.1)
+
+
 def test_local_slope_band_describes_the_scatter_over_seeds():
     seeds = range(200)
     Beff = _local(seeds, True)

@@ -71,7 +71,8 @@ def test_part_ranges_tile_the_realisations():
 
 
 def test_dask_split_equals_the_one_process_run(cluster, tmp_path, monkeypatch, capsys):
-    """Through the command line: the JSON equal except timing, the saved runs equal array by array."""
+    """Through the command line, on a given cluster's address and on the bare --dask's own local cluster:
+    the JSON equal except timing, the saved runs equal array by array."""
     monkeypatch.setenv("GRANULAR_JAX_CACHE", "")  # the calibration is measured by each command, not cached
     one, parts = tmp_path / "one.npz", tmp_path / "split.npz"
     assert main([*ARGV, "--out", str(one)]) == 0
@@ -83,6 +84,11 @@ def test_dask_split_equals_the_one_process_run(cluster, tmp_path, monkeypatch, c
     assert len(d_one["beta_minus_1"]) == 5 and d_one["complete"]  # a real curve, not an empty one
     _same_saved_runs(one, parts)
     assert len(os.listdir(f"{parts}.parts")) == 3
+    # bare --dask: the command starts its own local cluster of --workers processes (~10 s more)
+    bare = tmp_path / "bare.npz"
+    assert main([*ARGV, "--out", str(bare), "--dask", "--workers", "2", "--splits", "3"]) == 0
+    assert _untimed(json.loads(capsys.readouterr().out)) == _untimed(d_one)
+    _same_saved_runs(one, bare)
 
 
 def test_a_rerun_computes_only_the_missing_part(cluster, tmp_path, monkeypatch):
