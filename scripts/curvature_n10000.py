@@ -15,6 +15,7 @@ alpha = 0.3 measured (docs/results/table1_estimators.json; alpha = 0 uses it too
 
     python scripts/curvature_n10000.py                          # the stored alpha = 0 and 0.3 curves
     python scripts/curvature_n10000.py --runs RUN_alpha0.8.npz  # and a saved run
+    python scripts/curvature_n10000.py --stored --runs RUN.npz --add  # a saved run's row added to the file's
 """
 
 from __future__ import annotations
@@ -84,6 +85,11 @@ def main(argv=None):
         default=[os.path.join(RES, "n10000_issue12", f"results_alpha{a}.json") for a in ("0.0", "0.3")],
     )
     ap.add_argument("--out", default=os.path.join(RES, "n10000_issue12", "curvature.json"))
+    ap.add_argument(
+        "--add",
+        action="store_true",
+        help="keep the rows already in --out (a row of the same label is replaced): a run measured later",
+    )
     args = ap.parse_args(argv)
     ratio, ratio_from = bootstrap_ratio()
     rows = []
@@ -104,9 +110,18 @@ def main(argv=None):
             label, d.tau, a2, a2e, d.calibration, d.alpha, d.particles, R.shape[0], ode=ode, R=R, seed=seed
         )
         rows.append(row(e, "c2_err_bootstrap") | {"ode_fit": ode})
+    argv_now = sys.argv[1:] if argv is None else list(argv)
+    for r in rows:
+        r["argv"] = argv_now
+    if args.add and os.path.exists(args.out):
+        new = {r["label"] for r in rows}
+        old = json.load(open(args.out))
+        for r in old["rows"]:
+            r.setdefault("argv", old.get("argv"))  # rows written before --add carry their file's argv
+        rows = [r for r in old["rows"] if r["label"] not in new] + rows
     doc = {
         "script": "scripts/curvature_n10000.py",
-        "argv": sys.argv[1:],
+        "argv": argv_now,
         "error_ratio": ratio,
         "error_ratio_from": ratio_from,
         "rows": rows,

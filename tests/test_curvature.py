@@ -65,3 +65,22 @@ def test_three_points_give_a_line_but_no_quadratic():
     a2 = A2S + D * np.exp(-4 * B * TAU)
     e = np.full(TAU.size, D * np.exp(-4 * B * 0.06) / 3)
     assert curvature(TAU, a2, e, A2S, 0.0, WINDOW) is None
+
+
+def test_add_keeps_the_rows_already_written(tmp_path):
+    """scripts/curvature_n10000.py --add: a run measured later joins the file's rows (the same label
+    replaced), where a plain call rewrites the file with its own rows only."""
+    import json
+
+    import curvature_n10000 as script
+
+    res = Path(__file__).resolve().parents[1] / "docs" / "results" / "n10000_issue12"
+    out = tmp_path / "curvature.json"
+    script.main(["--out", str(out)])  # the two stored curves, alpha = 0 and 0.3
+    assert [r["alpha"] for r in json.loads(out.read_text())["rows"]] == [0.0, 0.3]
+    one = ["--stored", str(res / "results_alpha0.3.json"), "--out", str(out)]
+    script.main([*one, "--add"])  # its row replaced, not doubled; alpha = 0's kept
+    rows = json.loads(out.read_text())["rows"]
+    assert [r["alpha"] for r in rows] == [0.0, 0.3] and rows[1]["argv"] == [*one, "--add"]
+    script.main(one)
+    assert [r["alpha"] for r in json.loads(out.read_text())["rows"]] == [0.3]
