@@ -8,6 +8,7 @@ and Delta a2 = a2_hot - a2_cold (a2_cold = 0) and bisects the boundary; DSMC run
 
     python scripts/mpemba_diagram.py --out docs/results/mpemba       # ~2.5 min on 2 cores
     python scripts/mpemba_diagram.py --quick --out /tmp/mpemba        # a smoke run (seconds)
+    python scripts/mpemba_diagram.py --replot                          # diagram.png from diagram.json
 """
 
 from __future__ import annotations
@@ -32,7 +33,11 @@ def main(argv=None):
     p.add_argument("--realisations", type=int, default=2000)
     p.add_argument("--out", default="docs/results/mpemba")
     p.add_argument("--quick", action="store_true", help="a coarse grid and tiny DSMC runs")
+    p.add_argument("--replot", action="store_true", help="redraw diagram.png from OUT/diagram.json (no runs)")
     a = p.parse_args(argv)
+    if a.replot:
+        _plot(json.loads((Path(a.out) / "diagram.json").read_text()), Path(a.out) / "diagram.png")
+        return
     import granular_jax
 
     granular_jax.use_all_cores()
@@ -96,7 +101,9 @@ def _plot(data, path):
 
     fig, axs = plt.subplots(1, 2, figsize=(11, 4.4), layout="constrained")
     for ax, name in zip(axs, PANELS):
-        d = data[name]
+        d = dict(data[name])
+        for k in ("dT", "a2_hot", "crossing_time", "boundary_a2_hot"):  # lists when read back from the JSON
+            d[k] = np.asarray(d[k], float)  # (a JSON null, an unseen crossing, becomes NaN)
         X, Y = np.meshgrid(d["dT"], d["a2_hot"] - d["cold"][1], indexing="ij")
         tc = np.where(np.isfinite(d["crossing_time"]), d["crossing_time"], np.nan)
         im = ax.pcolormesh(X, Y, tc, shading="nearest", cmap="viridis")

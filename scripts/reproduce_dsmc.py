@@ -14,12 +14,14 @@ errors over realisations), once with a2_s free and once with a2_s fixed to the
 steady a2 that the run's calibration measured. Writes PNGs, `table1.md` and
 `results.json` into --outdir. `--from-runs` rebuilds them from saved runs; runs
 of the same experiment with different seeds (same alpha, N, programme and
-calibration) are pooled into one ensemble.
+calibration) are pooled into one ensemble; `--replot` redraws the figures
+from the results JSON alone.
 
     python scripts/reproduce_dsmc.py --quick              # seconds: the default test suite runs this
     python scripts/reproduce_dsmc.py                      # the documented size (see docs/results.md)
     python scripts/reproduce_dsmc.py --alphas 0.3 --particles 1024 --realisations 8000
     python scripts/reproduce_dsmc.py --from-runs s1/run_alpha0.8.npz s2/run_alpha0.8.npz --outdir pooled
+    python scripts/reproduce_dsmc.py --replot OUT/results.json --outdir OUT
 """
 
 from __future__ import annotations
@@ -335,6 +337,17 @@ def plot_a2_decay(r, path):
     plt.close(fig)
 
 
+def plot_figures(results, outdir):
+    """Fig. 3 (the humps below alpha_c, one panel each), Fig. 5 (above it) and Fig. 4 per alpha into outdir."""
+    humps = [r for r in results if r["alpha"] < 0.7071]
+    if humps:
+        plot_humps(humps, os.path.join(outdir, "fig3_humps.png"))
+    for r in results:
+        if r["alpha"] > 0.7071:
+            plot_humps([r], os.path.join(outdir, f"fig5_hump_alpha{r['alpha']}.png"))
+        plot_a2_decay(r, os.path.join(outdir, f"fig4_a2_decay_alpha{r['alpha']}.png"))
+
+
 def table1_markdown(results):
     """Table I's rows: the ODE fit (1.17) (a2_s fitted; a2_s the calibration's), the paper's log-slope (2.8b)
     at its defaults and with (1.10)'s a2_s (bootstrap errors), the paper's B_DSMC and the theories."""
@@ -401,7 +414,19 @@ def main(argv=None):
         metavar="NPZ",
         help="rebuild the figures and tables from runs saved earlier (no new simulation)",
     )
+    ap.add_argument(
+        "--replot",
+        nargs="+",
+        default=None,
+        metavar="JSON",
+        help="redraw the figures from results JSON files this script wrote (no simulation, no tables)",
+    )
     args = ap.parse_args(argv)
+    if args.replot:  # the JSON holds every curve the figures draw
+        os.makedirs(args.outdir, exist_ok=True)
+        results = [r for path in args.replot for r in json.load(open(path))["results"]]
+        plot_figures(results, args.outdir)
+        return results
     import granular_jax
 
     granular_jax.use_all_cores()  # one CPU device per core (before any JAX computation)
@@ -456,13 +481,7 @@ def main(argv=None):
             f"{r['wall_s']:.0f} s",
             file=sys.stderr,
         )
-    humps = [r for r in results if r["alpha"] < 0.7071]
-    if humps:
-        plot_humps(humps, os.path.join(args.outdir, "fig3_humps.png"))
-    for r in results:
-        if r["alpha"] > 0.7071:
-            plot_humps([r], os.path.join(args.outdir, f"fig5_hump_alpha{r['alpha']}.png"))
-        plot_a2_decay(r, os.path.join(args.outdir, f"fig4_a2_decay_alpha{r['alpha']}.png"))
+    plot_figures(results, args.outdir)
     with open(os.path.join(args.outdir, "table1.md"), "w") as f:
         f.write(table1_markdown(results))
     from granular_jax.result import to_json_value
