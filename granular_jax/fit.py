@@ -323,7 +323,7 @@ def fit_B(
         raise ValueError(f"window must have tau_lo < tau_hi, got {tuple(window)}")
     if lo > tau[-1] or hi < tau[0]:
         raise ValueError(f"window {tuple(window)} lies outside the data (tau in [{tau[0]:g}, {tau[-1]:g}])")
-    sel = (tau >= lo) & (tau <= hi)
+    sel = _ls.in_window(tau, lo, hi)  # the ends kept up to the output grid's rounding
     if sel.sum() < 4:
         raise ValueError(f"window {window} holds fewer than 4 points")
     # The ODE starts at tau = 0: integrate over the whole prefix, fit the window's points.

@@ -51,6 +51,13 @@ DEFAULT_CUT = 3.0  # standard errors of |a2 - a2_s| a kept point needs (the issu
 _PASSES = 6  # reweighting passes: on the tests' synthetic data B is then within 2e-4 sigma of its 10-pass value
 
 
+def in_window(tau, lo, hi):
+    """Outputs in [lo, hi], the ends kept up to rounding: an output grid's 0.6000000000000001 is in a window
+    ending at 0.6 (an exact comparison dropped it)."""
+    tol = 1e-12 * max(1.0, abs(lo), abs(hi))
+    return (tau >= lo - tol) & (tau <= hi + tol)
+
+
 def _default_window(alpha, dim):
     # fit.default_window's [0, 3/(4B)]: three e-folds of (2.8b), B of (eq:B) (2.0 when alpha is not given)
     B0 = float(theory.B_explicit(alpha, dim)) if alpha is not None else 2.0
@@ -69,7 +76,7 @@ def resample_moments(R, idx):
     return m1 + R.mean(0), np.sqrt(np.maximum(var, 0.0)) / math.sqrt(M)
 
 
-def _slopes(tau, a2, err, a2s, a2s_var, sign, in_window, weights, cut, bias_correction, mu=None):
+def _slopes(tau, a2, err, a2s, a2s_var, sign, inside, weights, cut, bias_correction, mu=None):
     """The log-slope of each curve of a batch. a2, err: (n, K); a2s, a2s_var: (n,). Returns (B, intercept,
     n_points, B_err_independent, mu), the first four (n,), NaN where fewer than 3 points survive the cut;
     mu (n, K) the fitted line e^{intercept - 4 B tau}. A given `mu` (n, K), normalised by |a2(t_w) - a2_s|,
@@ -81,7 +88,7 @@ def _slopes(tau, a2, err, a2s, a2s_var, sign, in_window, weights, cut, bias_corr
     passes = _PASSES if mu is None else 1
     mu = d if mu is None else mu  # first pass: the points' own values (fit_exponential's choice)
     for p in range(passes):
-        keep = in_window & (mu > cut * e) & (d > 0)
+        keep = inside & (mu > cut * e) & (d > 0)
         m = np.where(keep, mu, 1.0)
         y = np.log(np.where(keep, d, 1.0))
         if bias_correction:  # E ln(mu + eps) = ln mu - s^2/(2 mu^2) + O(s^4/mu^4)
@@ -185,7 +192,7 @@ def _check_options(tau, window, a2_steady, a2_steady_err, weights, cut):
         raise ValueError(f"window must have tau_lo < tau_hi, got {window}")
     if hi < tau[0] or lo > tau[-1]:
         raise ValueError(f"window {window} lies outside the data (tau in [{tau[0]}, {tau[-1]}])")
-    n_in = int(np.sum((tau >= lo) & (tau <= hi)))
+    n_in = int(np.sum(in_window(tau, lo, hi)))
     if n_in < 3:  # a line needs 3 points to have an error: say it is the window, not the noise
         raise ValueError(f"window {window} holds {n_in} output time(s); the log-slope needs at least 3")
     return lo, hi
@@ -232,7 +239,7 @@ def log_slope_B(
     if window is None:
         window = _default_window(alpha, dim)
     lo, hi = _check_options(tau, window, a2_steady, a2_steady_err, weights, cut)
-    in_window = (tau >= lo) & (tau <= hi)
+    inside = in_window(tau, lo, hi)
     a2s, a2s_err = float(a2_steady), float(a2_steady_err)
     if a2[0] == a2s:  # no distance from a2_s at t_w: ln|a2 - a2_s| is -inf there, nothing decays
         raise ValueError(f"a2(t_w) equals a2_steady ({a2s}): there is no decay of a2 - a2_s to fit")
@@ -240,7 +247,7 @@ def log_slope_B(
     opts = dict(weights=weights, cut=cut, bias_correction=bias_correction)
 
     def slopes(curves, errs, s):
-        return _slopes(tau, curves, errs, s, np.full(len(s), a2s_err**2), sign, in_window, **opts)
+        return _slopes(tau, curves, errs, s, np.full(len(s), a2s_err**2), sign, inside, **opts)
 
     B, icpt, n, B_ind = (float(x[0]) for x in slopes(a2[None], a2_err[None], np.array([a2s]))[:4])
     if not math.isfinite(B):
@@ -308,7 +315,7 @@ def log_slope_systematics(
 
     def B_of(a2s=a2_steady, w=(lo, hi), wt=weights):
         sign = 1 if a2[0] >= a2s else -1
-        inw = (tau >= w[0]) & (tau <= w[1])
+        inw = in_window(tau, w[0], w[1])
         s_var = np.array([a2_steady_err**2])
         v = _slopes(tau, a2[None], a2_err[None], np.array([a2s]), s_var, sign, inw, wt, cut, bias_correction)[0][0]
         return float(v) if math.isfinite(v) else None

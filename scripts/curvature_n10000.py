@@ -74,6 +74,46 @@ def row(e, err_key, scale=1.0):
     return out
 
 
+def earlier_n10000(ratio):
+    """The 1638-realisation N = 10^4 ensembles of docs/results/table1_estimators.json as (alpha, label, c2,
+    c2_err, c2 of the fitted ODE curve): bootstrap errors for a saved run, the scaled independent-points
+    error for a stored curve (as docs/results.md's curvature table)."""
+    doc = json.load(open(os.path.join(RES, "table1_estimators.json")))
+    out = []
+    for e in doc["entries"]:
+        if e["particles"] != 10000:
+            continue
+        cv = e["curvature"]["calibration"]
+        err = cv["c2_err_bootstrap"] if e["per_realisation"] else cv["c2_err"] * ratio
+        ode = ((e.get("ode_curve_through_log_slope") or {}).get("curvature") or {}).get("c2")
+        out.append((e["alpha"], e["label"] + " (table1_estimators.json)", cv["c2"], err, ode))
+    return out
+
+
+def combinations(rows, earlier):
+    """Per alpha, the inverse-variance mean of c2 over every N = 10^4 ensemble (this file's rows and the
+    earlier ones; independent realisations, docs/results.md), and of c2 beyond each one's fitted ODE curve."""
+    one = {}  # a run given both as its stored mean curve and as its saved file counts once, by its bootstrap
+    for r in rows:
+        k = (r["alpha"], r["particles"], r["realisations"])
+        if k not in one or r["error"].startswith("bootstrap"):
+            one[k] = r
+    members = [(r["alpha"], r["label"], r["c2"], r["c2_err"], r["c2_of_fitted_ode_curve"]) for r in one.values()]
+    members += earlier
+    out = []
+    for alpha in sorted({m[0] for m in members}):
+        ms = [m for m in members if m[0] == alpha]
+        w = np.array([1 / m[3] ** 2 for m in ms])
+        c2 = float(np.sum(w * [m[2] for m in ms]) / w.sum())
+        err = float(1 / np.sqrt(w.sum()))
+        comb = {"alpha": alpha, "members": [m[1] for m in ms], "c2": c2, "c2_err": err, "c2_sigma": abs(c2) / err}
+        if all(m[4] is not None for m in ms):
+            beyond = float(np.sum(w * [m[2] - m[4] for m in ms]) / w.sum())
+            comb |= {"c2_beyond_ode": beyond, "c2_beyond_ode_sigma": abs(beyond) / err}
+        out.append(comb)
+    return out
+
+
 def main(argv=None):
     from table1_estimators import analyse_curve, run_ode, saved_curve
 
@@ -125,6 +165,7 @@ def main(argv=None):
         "error_ratio": ratio,
         "error_ratio_from": ratio_from,
         "rows": rows,
+        "combined_n10000": combinations([r for r in rows if r["particles"] == 10000], earlier_n10000(ratio)),
     }
     from granular_jax.result import to_json_value
 
@@ -144,6 +185,9 @@ def main(argv=None):
             f"{r['dB_eff_across_window']:+.3f} ± {r['dB_eff_err']:.3f} | "
             f"{ode_c2} | {beyond} |"
         )
+    for c in doc["combined_n10000"]:
+        beyond = f", beyond the ODE curves {c['c2_beyond_ode']:+.2f} ({c['c2_beyond_ode_sigma']:.1f} sigma)" if "c2_beyond_ode" in c else ""
+        print(f"alpha = {c['alpha']:g}, {len(c['members'])} N = 10^4 ensembles: c2 = {c['c2']:+.2f} ± {c['c2_err']:.2f} ({c['c2_sigma']:.1f} sigma){beyond}")
     print(f"wrote {args.out}")
 
 

@@ -121,7 +121,7 @@ def curvature(tau, a2, a2_err, a2s, a2s_err, window):
     points and with the weights that the default log-slope's fitted line decides (inverse variance).
     Returns c2 and the local slope's change across the window, dB = -c2 (hi - lo) / 2 (B_eff = -(c1 + 2 c2
     tau)/4), with independent-points errors (None where fewer than 4 points survive)."""
-    from granular_jax.log_slope import log_slope_B
+    from granular_jax.log_slope import in_window, log_slope_B
 
     f = log_slope_B(tau, a2=a2, a2_err=a2_err, a2_steady=a2s, a2_steady_err=a2s_err, window=window)
     lo, hi = f.window
@@ -130,7 +130,7 @@ def curvature(tau, a2, a2_err, a2s, a2s_err, window):
     d0 = abs(d[0])
     d, e = d / d0, a2_err / d0
     var = e**2 + a2s_err**2 / d0**2
-    keep = (tau >= lo) & (tau <= hi) & (mu > 3 * e) & (d > 0)
+    keep = in_window(tau, lo, hi) & (mu > 3 * e) & (d > 0)
     if keep.sum() < 4:
         return None
     x, m = tau[keep], mu[keep]

@@ -216,3 +216,13 @@ def test_bad_input():
         ls.log_slope_B(TAU, R, a2_steady=float(R.mean(0)[0]))
     with pytest.raises(ValueError, match="width"):
         ls.local_slope_B(TAU, R, a2_steady=A2S, width=2.0)
+
+
+def test_a_window_end_on_the_output_grid_keeps_that_output():
+    # np.linspace(0, 1.5, 61)[24] is 0.6000000000000001: a window ending at 0.6 keeps it (25 points, not 24)
+    tau = np.linspace(0.0, 1.5, 61)
+    assert tau[24] > 0.6 and ls.in_window(tau, 0.0, 0.6).sum() == 25
+    a2 = A2S + DA2 * np.exp(-4 * B_TRUE * tau)
+    f = ls.log_slope_B(tau, a2=a2, a2_err=np.full_like(tau, 1e-6), a2_steady=A2S, window=(0.0, 0.6))
+    assert f.n_points == 25
+    assert ls.in_window(tau, 0.025, 0.6)[1]  # the lower end alike
