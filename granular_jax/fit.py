@@ -291,6 +291,7 @@ def fit_B(
         raise ValueError("tau must be a strictly increasing 1-d array of at least 4 times")
     if tau[0] != 0.0:
         raise ValueError("tau must start at 0 (t_w), where beta = 1 and a2 = a2_ini")
+    _ls._check_bootstrap(n_bootstrap)
     R = None
     if per_realisation is not None:
         R = np.asarray(per_realisation, float)

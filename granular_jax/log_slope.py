@@ -178,6 +178,11 @@ def _curve(tau, per_realisation, a2, a2_err):
     return tau, R, a2, a2_err
 
 
+def _check_bootstrap(n_bootstrap):
+    if int(n_bootstrap) != n_bootstrap or n_bootstrap < 0:
+        raise ValueError(f"n_bootstrap must be an integer >= 0 (0: no bootstrap), got {n_bootstrap}")
+
+
 def _check_options(tau, window, a2_steady, a2_steady_err, weights, cut):
     if weights not in WEIGHTS:
         raise ValueError(f"weights must be one of {WEIGHTS}, got {weights!r}")
@@ -238,6 +243,7 @@ def log_slope_B(
     tau, R, a2, a2_err = _curve(tau, per_realisation, a2, a2_err)
     if window is None:
         window = _default_window(alpha, dim)
+    _check_bootstrap(n_bootstrap)
     lo, hi = _check_options(tau, window, a2_steady, a2_steady_err, weights, cut)
     inside = in_window(tau, lo, hi)
     a2s, a2s_err = float(a2_steady), float(a2_steady_err)
@@ -395,6 +401,7 @@ def local_slope_B(
     if width is None:
         width = 1.0 / (4.0 * (float(theory.B_explicit(alpha, dim)) if alpha is not None else 2.0))
     tau_max = float(tau[-1]) if tau_max is None else float(tau_max)
+    _check_bootstrap(n_bootstrap)
     _check_options(tau, (tau[0], tau_max), a2_steady, a2_steady_err, weights, cut)
     if not (width > 0 and tau[0] + width <= tau_max):
         raise ValueError(f"width must be > 0 and fit in the data up to tau_max, got {width}")

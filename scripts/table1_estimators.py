@@ -281,7 +281,9 @@ def summary(entries):
     curvature errors are its independent-points errors times the bootstrap/independent ratio that a saved
     run of the same alpha measured (alpha = 0 has no run: the ratio of alpha = 0.3 at N = 10^4 is used);
     the log-slope's error then gets the calibrated a2_s's term (dB/da2_s x its error) once, since the
-    saved runs reuse the stored curve's calibration."""
+    saved runs reuse the stored curve's calibration. (The ratio's bootstrap drew the run's own a2_s too, so
+    the scaled stored error already holds a little of that term: an overcount of about 1% of the error,
+    left in as the conservative side; a second review measured it.)"""
     runs = {e["alpha"]: e for e in entries if e["per_realisation"]}
     ratio = {
         a: {

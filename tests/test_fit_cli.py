@@ -76,7 +76,11 @@ def test_fit_b_pools_runs_and_fixes_a2s_to_the_calibration(runs, capsys):
     assert "same realisations" in capsys.readouterr().err
     assert main(["fit-b", "--from", str(runs[0]), "--a2-steady", "zero", "--json"]) == 2
     err = capsys.readouterr().err.strip().splitlines()
-    assert len(err) == 1 and "a2-steady must be" in err[0]
+    assert len(err) == 1 and "--a2-steady must be" in err[0]
+    # a negative resample count is named, not turned into "no bootstrap" or a numpy shape error
+    assert main(["fit-b", "--from", str(runs[0]), "--bootstrap", "-1", "--json"]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "--bootstrap must be >= 0" in err[0]
 
 
 def test_fit_b_method_log_slope_reports_the_log_slope_as_B(runs, capsys):

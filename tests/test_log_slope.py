@@ -142,6 +142,27 @@ def test_bias_correction_is_the_default_and_adds_back_s2_over_2mu2(weights):
     assert default.B - off.B == pytest.approx(predicted, rel=0.1)
 
 
+def test_a2_steady_error_is_propagated_into_B_err():
+    """a2_s measured apart (a calibration) with SE 0.002: each seed subtracts its own draw. The scatter of B
+    over seeds then holds the a2_s term (0.137 against 0.085 with a2_s exact), and so must the bootstrap error,
+    which draws a2_s afresh per resample; given a2_steady_err = 0 it misses that term."""
+    se = 0.002
+    draws = A2S + se * np.random.default_rng(123).standard_normal(200)
+
+    def fit(s, err, n_bootstrap):
+        return ls.log_slope_B(
+            TAU, synthetic(s), a2_steady=draws[s], a2_steady_err=err, alpha=ALPHA, n_bootstrap=n_bootstrap, seed=s
+        )
+
+    scatter = np.std([fit(s, se, 0).B for s in range(200)], ddof=1)  # known to 5% (200 seeds)
+    with_err = np.mean([fit(s, se, 200).B_err for s in range(10)])
+    without = np.mean([fit(s, 0.0, 200).B_err for s in range(10)])
+    # measured 1.00 and 0.60 of the scatter; each mean of 10 bootstrap errors is known to ~5%, so the bounds
+    # sit > 4 of those errors from either measured value
+    assert 0.8 < with_err / scatter < 1.25, (with_err, scatter)
+    assert without / scatter < 0.75, (without, scatter)
+
+
 def test_local_slope_band_describes_the_scatter_over_seeds():
     seeds = range(200)
     Beff = _local(seeds, True)
@@ -214,6 +235,10 @@ def test_bad_input():
         ls.log_slope_B(TAU, R, a2_steady=A2S, window=(0.51, 0.54))
     with pytest.raises(ValueError, match="a2\\(t_w\\) equals a2_steady"):
         ls.log_slope_B(TAU, R, a2_steady=float(R.mean(0)[0]))
+    with pytest.raises(ValueError, match="n_bootstrap must be an integer >= 0"):
+        ls.log_slope_B(TAU, R, a2_steady=A2S, n_bootstrap=-1)
+    with pytest.raises(ValueError, match="n_bootstrap must be an integer >= 0"):
+        ls.local_slope_B(TAU, R, a2_steady=A2S, n_bootstrap=-1)
     with pytest.raises(ValueError, match="width"):
         ls.local_slope_B(TAU, R, a2_steady=A2S, width=2.0)
 

@@ -32,10 +32,12 @@ def _fit_b(args):
     if args.from_file is None and args.alpha is None:
         raise CLIError("fit-b needs --alpha (and the programme and DSMC options), or --from FILE")
     if args.method not in METHODS:
-        raise CLIError(f"method must be one of {', '.join(METHODS)}, got {args.method!r}")
+        raise CLIError(f"--method must be one of {', '.join(METHODS)}, got {args.method!r}")
     if args.window is not None and not args.window[0] < args.window[1]:
         lo, hi = args.window
-        raise CLIError(f"window must have TAU_LO < TAU_HI, got {lo:g} {hi:g}")
+        raise CLIError(f"--window must have TAU_LO < TAU_HI, got {lo:g} {hi:g}")
+    if args.bootstrap < 0:
+        raise CLIError(f"--bootstrap must be >= 0 (0: no bootstrap), got {args.bootstrap}")
     fit_kw = dict(
         method=args.method,
         window=tuple(args.window) if args.window else None,
@@ -74,20 +76,20 @@ def _a2_steady_choice(args):
     v = args.a2_steady
     if v is None:
         if args.a2_steady_err:
-            raise CLIError("a2-steady-err is only for a fixed --a2-steady VALUE")
+            raise CLIError("--a2-steady-err is only for a fixed --a2-steady VALUE")
         return None  # fit_B_saved_run: free for the ODE, the calibration's for the log-slope
     if v == "free" and args.method == "log-slope":
-        raise CLIError("a2-steady free does not go with --method log-slope, which needs a measured a2_s")
+        raise CLIError("--a2-steady free does not go with --method log-slope, which needs a measured a2_s")
     if v in ("free", "calibration"):
         if args.a2_steady_err:
-            raise CLIError(f"a2-steady-err is only for a fixed --a2-steady VALUE, not with --a2-steady {v}")
+            raise CLIError(f"--a2-steady-err is only for a fixed --a2-steady VALUE, not with --a2-steady {v}")
         return None if v == "free" else v
     try:
         x = float(v)
     except ValueError:
-        raise CLIError(f"a2-steady must be 'free', 'calibration' or a number, got {v!r}") from None
+        raise CLIError(f"--a2-steady must be 'free', 'calibration' or a number, got {v!r}") from None
     if not math.isfinite(x):
-        raise CLIError(f"a2-steady must be finite, got {v!r}")
+        raise CLIError(f"--a2-steady must be finite, got {v!r}")
     return x
 
 
