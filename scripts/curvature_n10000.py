@@ -186,8 +186,13 @@ def main(argv=None):
             f"{ode_c2} | {beyond} |"
         )
     for c in doc["combined_n10000"]:
-        beyond = f", beyond the ODE curves {c['c2_beyond_ode']:+.2f} ({c['c2_beyond_ode_sigma']:.1f} sigma)" if "c2_beyond_ode" in c else ""
-        print(f"alpha = {c['alpha']:g}, {len(c['members'])} N = 10^4 ensembles: c2 = {c['c2']:+.2f} ± {c['c2_err']:.2f} ({c['c2_sigma']:.1f} sigma){beyond}")
+        beyond = ""
+        if "c2_beyond_ode" in c:
+            beyond = f", beyond the ODE curves {c['c2_beyond_ode']:+.2f} ({c['c2_beyond_ode_sigma']:.1f} sigma)"
+        print(
+            f"alpha = {c['alpha']:g}, {len(c['members'])} N = 10^4 ensembles: "
+            f"c2 = {c['c2']:+.2f} ± {c['c2_err']:.2f} ({c['c2_sigma']:.1f} sigma){beyond}"
+        )
     print(f"wrote {args.out}")
 
 

@@ -4,7 +4,7 @@
     granular-jax kovacs --alpha 0.8 --engine dsmc --protocol cooling --temperature-ratio 0 \
         --temperature-change 0.01 --particles 1024 --realisations 98304 --tau-max 1 --outputs 41 --out run08.npz
     python scripts/fig5_controlled.py run08.npz docs/results/fig5_controlled
-    python scripts/fig5_controlled.py --replot docs/results/fig5_controlled/fig5_controlled.json docs/results/fig5_controlled
+    python scripts/fig5_controlled.py --replot OUT/fig5_controlled.json OUT   # the figure again from its JSON
 
 (docs/results.md, "Fig. 5 with control variates"). The runs given are pooled (`pooled_statistics`); the
 theory curves assume alpha = 0.8, F = 0.01, 41 outputs to tau = 1, as the command above.

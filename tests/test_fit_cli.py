@@ -91,9 +91,11 @@ def test_fit_b_method_log_slope_reports_the_log_slope_as_B(runs, capsys):
     capsys.readouterr()
     # a2_s not given: the log-slope's default, the calibration's (the ODE fit beside it uses it too, so the
     # ODE part is the fit test_fit_b_pools_runs_and_fixes_a2s_to_the_calibration compiled)
-    # seed 3: at these sizes (512 realisations, calibration of 32) enough points above the cut (at 256 neither
-    # seed had 3 once the calibration sampled every 0.125 tau)
-    assert main(["fit-b", "--from", str(runs[1]), "--method", "log-slope", "--bootstrap", "20", "--json"]) == 0
+    # both runs pooled (1024 realisations): the third output sits ~4 SE above a2_s, so the 3 points the
+    # log-slope needs survive the 3 SE cut with room (one run alone has 2.9 SE there: which side of the cut it
+    # lands on depended on the machine's rounding, 2026-12-17)
+    argv = ["fit-b", "--from", *map(str, runs), "--method", "log-slope", "--bootstrap", "20", "--json"]
+    assert main(argv) == 0
     d = json.loads(capsys.readouterr().out)
     for k in (*KEYS, "error_method", "B_err_jacobian", "B_exponential", "a2_steady_fixed", "B_eqB", "B_gmt12"):
         assert k in d, k  # every key of --method ode is still there
@@ -101,7 +103,7 @@ def test_fit_b_method_log_slope_reports_the_log_slope_as_B(runs, capsys):
     assert d["method"] == "log-slope" and d["a2_steady_source"] == "calibration"
     assert d["a2_steady_used"] == cal["a2_steady"] == d["log_slope"]["a2_steady"]
     # B, B_err are the log-slope's: the estimator itself on the run's decay (same a2_s, window, resamples, seed)
-    dec = kurtosis_decay(runs[1])
+    dec = kurtosis_decay(list(runs))  # the pool, as fit-b reads it
     ls = log_slope_B(
         dec.tau,
         dec.a2,

@@ -32,13 +32,17 @@ def test_reproduce_dsmc_replot(tmp_path):
 
 
 def test_fig5_controlled_replot(tmp_path):
-    _script("scripts/fig5_controlled.py", "--replot", os.path.join(RES, "fig5_controlled", "fig5_controlled.json"), str(tmp_path))
+    stored = os.path.join(RES, "fig5_controlled", "fig5_controlled.json")
+    _script("scripts/fig5_controlled.py", "--replot", stored, str(tmp_path))
     _png(tmp_path / "fig5_controlled.png")
 
 
 @pytest.mark.parametrize(
     "script, src, name",
-    [("thermostat_humps.py", "thermostats/humps.json", "humps"), ("mpemba_diagram.py", "mpemba/diagram.json", "diagram")],
+    [
+        ("thermostat_humps.py", "thermostats/humps.json", "humps"),
+        ("mpemba_diagram.py", "mpemba/diagram.json", "diagram"),
+    ],
 )
 def test_replot_from_the_out_folder(tmp_path, script, src, name):
     shutil.copy(os.path.join(RES, src), tmp_path / f"{name}.json")
