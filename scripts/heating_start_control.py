@@ -9,6 +9,8 @@ and the collisions' noises after t_w) do not see it. Here T(t_w) - F, whose mean
 calibration's precision, an error beta - 1 already carries as c_err/(2c)), is regressed out of each
 output's controlled T across realisations (b_k fitted per output, so the decay of the offset's effect is
 measured, not assumed); the noises after t_w are independent of T(t_w), so the two regressions separate.
+Since 2026-12-17 the package does this by default (`energy_balance.kick_start_mean`, every control regressed
+jointly per output); this script keeps the two steps apart and reports the package's curve beside them.
 beta - 1 and its fitted extremum (bootstrap over realisations) are then computed as `run_programme` does
 (`ensemble.kovacs_statistics`), beside the run's own.
 
@@ -28,7 +30,9 @@ def analyse(path, n_boot=200):
     from granular_jax.dsmc.energy_balance import controlled_mean
     from granular_jax.dsmc.ensemble import kovacs_statistics, pooled_final_stage
 
-    tau, Z, rec, arrays, headers, k = pooled_final_stage([path])  # T with the run's own control variates
+    # T with the noises' control variates only (the package's default adds the start's too, jointly: beside)
+    tau, Z, rec, arrays, headers, k = pooled_final_stage([path], start_control=False)
+    Zp = pooled_final_stage([path])[1]
     h = headers[0]
     st = h["settings"]
     T_s = h["stages"][k]["T_s"]  # the final drive's steady T: the kick's target F
@@ -44,7 +48,7 @@ def analyse(path, n_boot=200):
     kw = dict(dim=st["dim"], particles=st["particles"], n_boot=n_boot)
     a2 = arrays[f"stage{k}_a2"]
     cal = h.get("calibration")
-    plain, with_start = (kovacs_statistics(tau, X, a2, T_s, cal, **kw) for X in (Z, Z2))
+    plain, with_start, package = (kovacs_statistics(tau, X, a2, T_s, cal, **kw) for X in (Z, Z2, Zp))
     return {
         "run": path,
         "alpha": st["alpha"],
@@ -62,6 +66,10 @@ def analyse(path, n_boot=200):
         "beta_minus_1_start_controlled": with_start["beta_minus_1"].tolist(),
         "beta_minus_1_err_start_controlled": with_start["beta_minus_1_err"].tolist(),
         "extremum_start_controlled": with_start["extremum"],
+        # the package's default since 2026-12-17 (every control regressed jointly per output)
+        "beta_minus_1_package": package["beta_minus_1"].tolist(),
+        "beta_minus_1_err_package": package["beta_minus_1_err"].tolist(),
+        "extremum_package": package["extremum"],
     }
 
 

@@ -12,6 +12,7 @@ from granular_jax.dsmc.energy_balance import (
     controlled_mean,
     controlled_temperatures,
     heating_fluctuation,
+    kick_start_mean,
     mean_cos2,
     variance_factor,
 )
@@ -149,3 +150,39 @@ def test_no_heating_control_without_heating():
     assert controlled_temperatures(rec, 0.3, 2, 64)[2] == ["collisions"]
     assert controlled_temperatures(dict(rec, xi2=1.0), 0.3, 2, 64)[2] == ["collisions", "heating"]
     assert controlled_temperatures(dict(rec, T_start=None), 0.3, 2, 64) is None
+
+
+def test_kick_start_mean_only_where_the_programme_fixes_it():
+    import dataclasses
+
+    heat = kovacs_programme("heating", float("inf"), temperature_change=2.0, tau_max=1, n_outputs=5)
+    assert kick_start_mean(heat) == 2.0 and kick_start_mean(heat.to_dict()) == 2.0  # a saved run's header too
+    # cooling (each realisation rescaled to F at its crossing) and a heating window of finite length: not fixed
+    assert kick_start_mean(kovacs_programme("cooling", 0.0, temperature_change=0.01, tau_max=1)) is None
+    assert kick_start_mean(kovacs_programme("heating", 3.0, temperature_change=2.0, tau_max=1)) is None
+    # a kick after a window of nonzero length leaves T_before away from its drive's steady mean: not fixed
+    w = heat.stages[0]
+    later = dataclasses.replace(
+        heat, stages=(dataclasses.replace(w, end=dataclasses.replace(w.end, t=0.5)), heat.stages[1])
+    )
+    assert kick_start_mean(later) is None
+
+
+def test_the_start_control_is_exact_at_t_w_and_unbiased():
+    """Synthetic final stage: T_k = F + e^{-k} (T_start - F) + noise, T_start - F zero-mean. With the start
+    as a control Z_0 = F exactly, and each Z_k keeps the mean of T_k (within 3 of its standard error) with a
+    smaller spread where the start is remembered."""
+    rng = np.random.default_rng(5)
+    R, K, F = 4000, 6, 2.0
+    t = np.arange(K, dtype=float) * 0.2
+    T0 = F + 0.05 * rng.standard_normal(R)
+    T = F + np.exp(-t)[None, :] * (T0 - F)[:, None] + 0.005 * rng.standard_normal((R, K)) * (t > 0)
+    rec = {"T": T, "gs2": np.zeros((R, K)), "gq": np.zeros((R, K)), "t": t, "T_start": T0, "xi2": None}
+    Z, left, names = controlled_temperatures(rec, 0.8, 2, 64, T_start_mean=F)
+    assert names == ["collisions", "start"]  # (the zero collision noise has no spread: dropped, b = 0)
+    assert np.all(Z[:, 0] == pytest.approx(F, abs=1e-12)) and left[0] < 1e-12
+    se = Z.std(axis=0, ddof=1) / np.sqrt(R)
+    assert np.all(np.abs(Z.mean(axis=0)[1:] - F) < 3 * se[1:])
+    assert np.all(Z[:, 1:].std(axis=0) < 0.5 * T[:, 1:].std(axis=0))  # 0.05 e^{-t} against 0.005: most removed
+    # without the mean the stage is as before: no start control
+    assert controlled_temperatures(rec, 0.8, 2, 64)[2] == ["collisions"]

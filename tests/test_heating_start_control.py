@@ -43,3 +43,16 @@ def test_the_start_control_fixes_t_w_and_removes_the_early_spread(heating_run, c
     assert b[-1] < b[1]
     # the adjusted errors are smaller where the control bites
     assert r["beta_minus_1_err_start_controlled"][1] < r["beta_minus_1_err"][1]
+    # the package's default regresses the start jointly with the noises: the same fixed start and the same
+    # gain (joint and sequential regressions differ only by the controls' small sample correlation)
+    pkg, seq = np.asarray(r["beta_minus_1_err_package"]), np.asarray(r["beta_minus_1_err_start_controlled"])
+    assert abs(r["beta_minus_1_package"][0]) < 1e-6
+    assert np.all(np.abs(pkg[1:] / seq[1:] - 1) < 0.1), pkg[1:] / seq[1:]
+
+
+def test_the_run_itself_uses_the_start_control(heating_run, capsys):
+    from granular_jax.dsmc.io import load_run
+
+    res = load_run(heating_run)["header"]["result"]
+    assert "start" in res["control_variates"]
+    assert res["T_variance_factor"][0] < 1e-8  # T(t_w) is its own control: nothing left at t_w

@@ -31,6 +31,13 @@ of Var X (hard particles: Var_heat = zeta d T^2/N, Var_coll = (1 - alpha^2) Var_
 collision-weighted (g . sigma_hat)^2 being exponential), and M removes the acceptance's and the angle's
 part of the collisional noise, about 2/3 of it (at the default majorant 7.5 sqrt(T), Maxwellian g);
 what is left is the randomness of the pairs drawn. Measured factors: docs/dsmc.md, "Control variates".
+
+**The kick's spread of T(t_w)** (the R = infinity heating). A steady state kicked at once (`GaussianKick(F)`:
+every realisation receives the variance F - T_s with T_s the calibrated steady T) starts the final stage at
+T(t_w) = F only on average; the ensemble's own mean T(t_w) fluctuates and shifts the early curve. Where the
+programme fixes that mean (`kick_start_mean`), T(t_w) - F is one more zero-mean control (to the
+calibration's precision, an error beta - 1 already carries as c_err/(2c)), regressed out of each output with
+its own coefficient: 1 at t_w, decaying as T relaxes (docs/dsmc.md).
 """
 
 from __future__ import annotations
@@ -44,6 +51,7 @@ __all__ = [
     "controlled_mean",
     "variance_factor",
     "controlled_temperatures",
+    "kick_start_mean",
 ]
 
 
@@ -121,7 +129,28 @@ def variance_factor(alpha, white: bool = True) -> float:
     return min(1.0, _MARGIN * float(np.interp(float(alpha), a, f)))
 
 
-def controlled_temperatures(rec, alpha, dim, particles):
+def kick_start_mean(programme) -> float | None:
+    """The final stage's mean T(t_w) where the programme fixes it, else None. `programme`: a `Programme` or
+    its `to_dict()` (a saved run's header). Fixed: a steady initial state kicked at once -- a first stage of
+    zero length at the initial state's drive ending in `GaussianKick(F)`, then the final stage (the R =
+    infinity heating of `kovacs_programme`): T(t_w) = T_before + F - T_s has mean F. A window of nonzero
+    length, or one that starts away from its drive's steady state, leaves the mean unknown."""
+    d = programme.to_dict() if hasattr(programme, "to_dict") else programme
+    stages, initial = d.get("stages") or [], d.get("initial") or {}
+    if len(stages) != 2:
+        return None
+    window = stages[0]
+    kick, end, drive = window.get("action") or {}, window.get("end") or {}, window.get("drive") or {}
+    if kick.get("type") != "GaussianKick" or initial.get("type") != "SteadyState":
+        return None
+    if end.get("type") != "Duration" or any(end.get(k) not in (None, 0, 0.0) for k in ("t", "tau", "s")):
+        return None
+    if drive.get("type") != "Drive" or drive.get("T_s") != initial.get("T_s"):
+        return None
+    return float(kick["T"])
+
+
+def controlled_temperatures(rec, alpha, dim, particles, T_start_mean=None):
     """A stage's per-realisation T (R, K) with the noises since the stage's start as control variates,
     column by column: Z_k = T_k - b_k . (Y_k, M_k), Y_k and M_k the sums of (eb-y) and (eb-m) over the
     stage's intervals up to output k (zero mean), b_k fitted across realisations. Z has the mean of T (to
@@ -130,8 +159,11 @@ def controlled_temperatures(rec, alpha, dim, particles):
 
     `rec`: a stage record (`backend`: "T", "gs2", "gq", "t", "T_start", "xi2"), on a time grid with every
     sync an output (the record's sums then cover the whole stage). The heating's control needs "xi2" (white
-    thermostat and xi > 0). Returns (Z, 1 - R_k^2 (K,), names of the controls used), or None where neither is
-    known (no "gq": a saved run from before; an s grid; no T_start) or with fewer than `MIN_REALISATIONS`.
+    thermostat and xi > 0). `T_start_mean` (`kick_start_mean`): T_start - T_start_mean is one more control, at
+    every output including t_w (where it makes Z = T_start_mean exactly); a T_start without spread (a rescale
+    to F) is dropped by `controlled_mean`. Returns (Z, 1 - R_k^2 (K,), names of the controls used), or None
+    where neither noise is known (no "gq": a saved run from before; an s grid; no T_start) or with fewer than
+    `MIN_REALISATIONS`.
     """
     T, gs2, gq, t = rec.get("T"), rec.get("gs2"), rec.get("gq"), rec.get("t")
     xi2, T0 = rec.get("xi2"), rec.get("T_start")
@@ -147,11 +179,20 @@ def controlled_temperatures(rec, alpha, dim, particles):
         prev = np.concatenate([np.asarray(T0, float)[:, None], T[:, :-1]], axis=1)
         controls.append(np.cumsum(heating_fluctuation(prev, T, gs2, dt[None, :], xi2, alpha, dim, particles), axis=1))
         names.append("heating")
+    start = None
+    if T_start_mean is not None:
+        start = np.asarray(T0, float) - float(T_start_mean)
+        if np.all(np.isfinite(start)) and np.var(start) > 0:
+            names.append("start")
+        else:  # (every realisation at exactly the mean: nothing to regress)
+            start = None
     Z, ratio = T.copy(), np.ones(K)
     for k in range(K):
-        if not np.asarray(t, float)[k] > 0:  # the stage's start: nothing has happened (controls are rounding)
+        cols = [c[:, k] for c in controls] if np.asarray(t, float)[k] > 0 else []  # (at t_w: rounding only)
+        cols += [] if start is None else [start]
+        if not cols:
             continue
-        C = np.stack([c[:, k] for c in controls], axis=1)
+        C = np.stack(cols, axis=1)
         _, _, b, ratio[k] = controlled_mean(T[:, k], C)
         Z[:, k] = T[:, k] - np.where(b != 0, C, 0.0) @ b  # (a dropped control has b = 0, maybe non-finite C)
     return Z, ratio, names

@@ -16,7 +16,7 @@ import math
 import numpy as np
 
 from . import observables as obs
-from .energy_balance import controlled_temperatures
+from .energy_balance import controlled_temperatures, kick_start_mean
 from .extremum import bootstrap_extremum, fit_extremum_status
 
 __all__ = ["kovacs_statistics", "pooled_statistics"]
@@ -98,10 +98,11 @@ def kovacs_statistics(tau, T, a2, T_s, cal, *, dim, particles, a2_w=None, n_boot
     }
 
 
-def pooled_final_stage(paths, *, control_variates=True):
+def pooled_final_stage(paths, *, control_variates=True, start_control=True):
     """The final stage of several saved runs of one experiment as one ensemble: (tau (K,), T (R, K) -- with the
     stage's control variates (`energy_balance.controlled_temperatures`) where every run saved them and
-    `control_variates` --, its stage record (T, gs2, gq, T_start, t, xi2), arrays, headers, stage index k)."""
+    `control_variates`, T(t_w) - F among them after an R = inf kick unless `start_control` is False --, its
+    stage record (T, gs2, gq, T_start, t, xi2), arrays, headers, stage index k)."""
     from .. import theory
     from .io import load_runs_pooled
 
@@ -116,7 +117,10 @@ def pooled_final_stage(paths, *, control_variates=True):
     xi2 = [hh["stages"][k].get("xi2") for hh in headers]
     rec = {n: arrays.get(f"stage{k}_{n}") for n in ("T", "gs2", "gq", "T_start")}
     rec.update(t=t, xi2=xi2[0] if all(x is not None and x == xi2[0] for x in xi2) else None)
-    cv = controlled_temperatures(rec, st["alpha"], st["dim"], st["particles"]) if control_variates else None
+    m0 = kick_start_mean(h["programme"]) if start_control else None
+    cv = None
+    if control_variates:
+        cv = controlled_temperatures(rec, st["alpha"], st["dim"], st["particles"], T_start_mean=m0)
     return tau, (rec["T"] if cv is None else cv[0]), rec, arrays, headers, k
 
 

@@ -24,7 +24,7 @@ from ..result import KovacsResult
 from . import observables as obs
 from .backend import DSMCEngine
 from .calibration import calibrate
-from .energy_balance import controlled_temperatures
+from .energy_balance import controlled_temperatures, kick_start_mean
 from .ensemble import kovacs_statistics
 from .processes import make_runner
 from .runner import Runner
@@ -258,7 +258,8 @@ def kovacs_result(
     K = tau.size
     # T with the final stage's zero-mean noises (the heating's, the collisions') as control variates: the same
     # mean, a smaller spread (energy_balance.py); None where they are not known (an s grid, a saved run)
-    cv = controlled_temperatures(final, a, d, N) if control_variates else None
+    # (and, after an R = inf kick, T(t_w) - F: energy_balance.kick_start_mean)
+    cv = controlled_temperatures(final, a, d, N, T_start_mean=kick_start_mean(programme)) if control_variates else None
     # a2 at t_w: the per-realisation a2 measured at the final stage's start (the state at t_w)
     a2_w = final.get("a2_start") if "a2_start" in final else None
     st = kovacs_statistics(
