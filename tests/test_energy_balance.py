@@ -166,6 +166,17 @@ def test_kick_start_mean_only_where_the_programme_fixes_it():
         heat, stages=(dataclasses.replace(w, end=dataclasses.replace(w.end, t=0.5)), heat.stages[1])
     )
     assert kick_start_mean(later) is None
+    # ... nor a kick from another drive's steady state, a Maxwellian start, a short relaxation, a tau_w
+    # programme (no kick) or a third stage
+    from granular_jax.programme import Maxwellian, SteadyState
+
+    other = dataclasses.replace(heat, initial=SteadyState(T_s=0.5, relax_tau=5.0))
+    assert kick_start_mean(other) is None
+    assert kick_start_mean(dataclasses.replace(heat, initial=Maxwellian(T=1.0))) is None
+    short = kovacs_programme("heating", float("inf"), temperature_change=2.0, tau_max=1, relax_tau=1.0)
+    assert kick_start_mean(short) is None
+    assert kick_start_mean(kovacs_programme("heating", 3.0, tau_w=0.5, tau_max=1)) is None
+    assert kick_start_mean(dataclasses.replace(heat, stages=(*heat.stages, heat.stages[1]))) is None
 
 
 def test_the_start_control_is_exact_at_t_w_and_unbiased():
@@ -186,3 +197,6 @@ def test_the_start_control_is_exact_at_t_w_and_unbiased():
     assert np.all(Z[:, 1:].std(axis=0) < 0.5 * T[:, 1:].std(axis=0))  # 0.05 e^{-t} against 0.005: most removed
     # without the mean the stage is as before: no start control
     assert controlled_temperatures(rec, 0.8, 2, 64)[2] == ["collisions"]
+    # a start without spread (the Gaussian thermostat's kick is a rescale to F): nothing to regress
+    exact = dict(rec, T_start=np.full(R, F))
+    assert controlled_temperatures(exact, 0.8, 2, 64, T_start_mean=F)[2] == ["collisions"]

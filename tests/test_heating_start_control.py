@@ -56,3 +56,17 @@ def test_the_run_itself_uses_the_start_control(heating_run, capsys):
     res = load_run(heating_run)["header"]["result"]
     assert "start" in res["control_variates"]
     assert res["T_variance_factor"][0] < 1e-8  # T(t_w) is its own control: nothing left at t_w
+
+
+def test_pooled_statistics_of_the_saved_run_is_the_runs_own(heating_run):
+    """A saved heating run read back (`pooled_statistics`, as fit-b and the scripts do) gives the curve the run
+    reported, start control included; without it (start_control=False) the early errors are larger."""
+    from granular_jax.dsmc.ensemble import pooled_statistics
+    from granular_jax.dsmc.io import load_run
+
+    res = load_run(heating_run)["header"]["result"]
+    _, st, _ = pooled_statistics([heating_run], n_boot=10)
+    np.testing.assert_allclose(st["beta_minus_1"], res["beta_minus_1"], rtol=1e-12, atol=1e-15)
+    np.testing.assert_allclose(st["beta_minus_1_err"], res["beta_minus_1_err"], rtol=1e-12, atol=1e-15)
+    _, plain, _ = pooled_statistics([heating_run], n_boot=10, start_control=False)
+    assert plain["beta_minus_1_err"][1] > st["beta_minus_1_err"][1]

@@ -107,8 +107,8 @@ def controlled_mean(X, controls):
 
 # Fewer realisations than this: no control variates in a run's curves (the fitted coefficients' O(p/R) noise
 # and the residual's R - 1 - p degrees of freedom would matter; tiny test runs keep the plain mean). The
-# jackknife and bootstrap of Z treat b as fixed, which understates the variance by about 2p/R: 6% at R = 64,
-# under 1% from R = 512.
+# jackknife and bootstrap of Z treat b as fixed, which understates the variance by about 2p/R: with the p = 2
+# noises 6% at R = 64, under 1% from R = 512; with the start's control too (p = 3) 9% and 1.2%.
 MIN_REALISATIONS = 64
 
 # 1 - R^2 of the calibration with both controls (steady state, 50 tau sampled every 0.125 tau; N = 1024,
@@ -129,12 +129,18 @@ def variance_factor(alpha, white: bool = True) -> float:
     return min(1.0, _MARGIN * float(np.interp(float(alpha), a, f)))
 
 
+# The initial steady state's relaxation (in tau of its drive) below which T_before's mean is not yet T_s: the
+# Maxwellian start's a2 transient moves T by ~1e-3 at alpha = 0.3 and decays as e^{-4 B tau}
+MIN_RELAX_TAU = 3.0
+
+
 def kick_start_mean(programme) -> float | None:
     """The final stage's mean T(t_w) where the programme fixes it, else None. `programme`: a `Programme` or
     its `to_dict()` (a saved run's header). Fixed: a steady initial state kicked at once -- a first stage of
     zero length at the initial state's drive ending in `GaussianKick(F)`, then the final stage (the R =
     infinity heating of `kovacs_programme`): T(t_w) = T_before + F - T_s has mean F. A window of nonzero
-    length, or one that starts away from its drive's steady state, leaves the mean unknown."""
+    length, one that starts away from its drive's steady state, or an initial relaxation shorter than
+    `MIN_RELAX_TAU` leaves the mean unknown."""
     d = programme.to_dict() if hasattr(programme, "to_dict") else programme
     stages, initial = d.get("stages") or [], d.get("initial") or {}
     if len(stages) != 2:
@@ -146,6 +152,8 @@ def kick_start_mean(programme) -> float | None:
     if end.get("type") != "Duration" or any(end.get(k) not in (None, 0, 0.0) for k in ("t", "tau", "s")):
         return None
     if drive.get("type") != "Drive" or drive.get("T_s") != initial.get("T_s"):
+        return None
+    if (initial.get("relax_tau") or 0.0) < MIN_RELAX_TAU:  # T_before still relaxing from its Maxwellian start
         return None
     return float(kick["T"])
 

@@ -117,19 +117,23 @@ def pooled_final_stage(paths, *, control_variates=True, start_control=True):
     xi2 = [hh["stages"][k].get("xi2") for hh in headers]
     rec = {n: arrays.get(f"stage{k}_{n}") for n in ("T", "gs2", "gq", "T_start")}
     rec.update(t=t, xi2=xi2[0] if all(x is not None and x == xi2[0] for x in xi2) else None)
-    m0 = kick_start_mean(h["programme"]) if start_control else None
     cv = None
     if control_variates:
+        m0 = kick_start_mean(h.get("programme") or {}) if start_control else None
         cv = controlled_temperatures(rec, st["alpha"], st["dim"], st["particles"], T_start_mean=m0)
     return tau, (rec["T"] if cv is None else cv[0]), rec, arrays, headers, k
 
 
-def pooled_statistics(paths, *, n_boot=100, control_variates=True):
+def pooled_statistics(paths, *, n_boot=100, control_variates=True, start_control=True):
     """`kovacs_statistics` of several saved runs of one experiment (different seeds) as one ensemble, with the
-    final stage's control variates (`energy_balance.controlled_temperatures`) where every run saved them.
+    final stage's control variates (`energy_balance.controlled_temperatures`) where every run saved them
+    (`start_control`: T(t_w) - F among them after an R = inf kick, also for a run saved before 2026-12-17,
+    whose own header result did not use it).
 
     Returns (tau, statistics, headers); the final stage must be on a time grid (tau (K,))."""
-    tau, T, _, arrays, headers, k = pooled_final_stage(paths, control_variates=control_variates)
+    tau, T, _, arrays, headers, k = pooled_final_stage(
+        paths, control_variates=control_variates, start_control=start_control
+    )
     h = headers[0]
     st = h["settings"]
     stats = kovacs_statistics(

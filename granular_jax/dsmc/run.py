@@ -88,6 +88,7 @@ def run_programme(
     thermostat=None,
     processes=None,
     control_variates=True,
+    start_control=True,
 ) -> KovacsResult:
     """Run a Kovacs-type programme with DSMC and return the final stage's outputs as a `KovacsResult`.
 
@@ -117,7 +118,8 @@ def run_programme(
     - `control_variates`: <T> of each output with the final stage's heating fluctuation (white thermostat)
       and collisional noise as control variates (`granular_jax.dsmc.energy_balance`: zero mean, so the same
       expectation; the variance of beta - 1 at a hump's extremum falls to 0.1-0.2 of the plain one,
-      docs/dsmc.md); False: the plain mean.
+      docs/dsmc.md); False: the plain mean. `start_control`: after an R = inf kick also T(t_w) - F
+      (`energy_balance.kick_start_mean`; False: the noises' controls only, as before 2026-12-17).
 
     beta - 1 = sqrt(T_s / <T>) - 1 from ensemble-mean T; `beta_minus_1_err` is the jackknife error
     combined with c_err/(2c); `extremum` from a fit with bootstrap errors; A2_ini = a2(t_w)/a2_s from
@@ -150,7 +152,15 @@ def run_programme(
     records = execute(programme, runner, c, calibration_at)
     wall = time.perf_counter() - t_start
     result, cal = finish(
-        programme, runner, records, cal, calibration_at, n_boot=n_boot, wall=wall, control_variates=control_variates
+        programme,
+        runner,
+        records,
+        cal,
+        calibration_at,
+        n_boot=n_boot,
+        wall=wall,
+        control_variates=control_variates,
+        start_control=start_control,
     )
     if out is not None:
         from .io import save_run
@@ -203,7 +213,18 @@ def calibration_of(
 
 
 @float64
-def finish(programme, runner, records, cal, calibration_at=None, *, n_boot=100, wall=None, control_variates=True):
+def finish(
+    programme,
+    runner,
+    records,
+    cal,
+    calibration_at=None,
+    *,
+    n_boot=100,
+    wall=None,
+    control_variates=True,
+    start_control=True,
+):
     """(KovacsResult, calibration) of the records of a run on `runner` (or on a runner-like pool of parts,
     `granular_jax.dsmc.split`): the final stage's statistics, or an empty curve if it was interrupted."""
     final = records[-1]
@@ -232,6 +253,7 @@ def finish(programme, runner, records, cal, calibration_at=None, *, n_boot=100, 
         complete=(len(records) >= len(programme.stages) and not runner.interrupted),
         records=records,
         control_variates=control_variates,
+        start_control=start_control,
     )
     return result, cal
 
@@ -245,7 +267,17 @@ def _final_T_s(programme, rec):
 
 @float64
 def kovacs_result(
-    final, programme, runner, cal, *, n_boot=100, wall=None, complete=True, records=None, control_variates=True
+    final,
+    programme,
+    runner,
+    cal,
+    *,
+    n_boot=100,
+    wall=None,
+    complete=True,
+    records=None,
+    control_variates=True,
+    start_control=True,
 ) -> KovacsResult:
     a, d, N = runner.alpha, runner.dim, runner.N
     T_s = final["T_s"]
@@ -259,7 +291,8 @@ def kovacs_result(
     # T with the final stage's zero-mean noises (the heating's, the collisions') as control variates: the same
     # mean, a smaller spread (energy_balance.py); None where they are not known (an s grid, a saved run)
     # (and, after an R = inf kick, T(t_w) - F: energy_balance.kick_start_mean)
-    cv = controlled_temperatures(final, a, d, N, T_start_mean=kick_start_mean(programme)) if control_variates else None
+    m0 = kick_start_mean(programme) if start_control else None
+    cv = controlled_temperatures(final, a, d, N, T_start_mean=m0) if control_variates else None
     # a2 at t_w: the per-realisation a2 measured at the final stage's start (the state at t_w)
     a2_w = final.get("a2_start") if "a2_start" in final else None
     st = kovacs_statistics(

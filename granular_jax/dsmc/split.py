@@ -223,6 +223,7 @@ def run_split(
     candidates_per_step=None,
     thermostat=None,
     control_variates=True,
+    start_control=True,
 ) -> KovacsResult:
     """`run_programme(programme, ...)` run as `splits` parts of disjoint realisations, pooled; saved to `out`.
 
@@ -304,6 +305,15 @@ def run_split(
     wall = time.perf_counter() - t_start
     pooled = _PooledRunner(runner, parts)
     records = _pool_records(parts)
-    result, cal = finish(programme, pooled, records, cal, n_boot=n_boot, wall=wall, control_variates=control_variates)
+    result, cal = finish(
+        programme,
+        pooled,
+        records,
+        cal,
+        n_boot=n_boot,
+        wall=wall,
+        control_variates=control_variates,
+        start_control=start_control,
+    )
     save_run(out, programme=programme, runner=pooled, records=records, calibration=cal, result=result)
     return result
