@@ -109,6 +109,23 @@ COMMANDS = {
 TIMING_KEYS = {"wall_s", "seconds", "wall_seconds", "compile_seconds", "cpu_seconds"}
 
 
+def machine():
+    """What bit-identity depends on beyond the code: the CPU (XLA:CPU compiles for its instruction set, so
+    float32 reductions round differently on another CPU) and the numerical packages' versions."""
+    import platform
+    from importlib.metadata import version
+
+    cpu = platform.processor() or platform.machine()
+    try:
+        for line in Path("/proc/cpuinfo").read_text().splitlines():
+            if line.startswith("model name"):
+                cpu = line.split(":", 1)[1].strip()
+                break
+    except OSError:
+        pass
+    return {"cpu": cpu, **{p: version(p) for p in ("jax", "jaxlib", "numpy")}}
+
+
 def run_all(names=None):
     """Run the commands in one fresh process (one import of JAX; the CLI's own `main`, all cores as the CLI
     uses them): {name: {"argv", "stdout" (parsed JSON), "arrays" (saved float arrays, if --out)}}."""
@@ -163,7 +180,7 @@ def main():
     if len(sys.argv) > 2 and sys.argv[1] == "--child":
         return _child(sys.argv[2], sys.argv[3:])
     commit = subprocess.run(["git", "rev-parse", "HEAD"], capture_output=True, text=True, cwd=HERE).stdout.strip()
-    data = {"commit": commit, "commands": run_all()}
+    data = {"commit": commit, "machine": machine(), "commands": run_all()}
     (HERE / "golden_cli.json").write_text(json.dumps(data, indent=0))
 
 
