@@ -130,7 +130,8 @@ def variance_factor(alpha, white: bool = True) -> float:
 
 
 # The initial steady state's relaxation (in tau of its drive) below which T_before's mean is not yet T_s: the
-# Maxwellian start's a2 transient moves T by ~1e-3 at alpha = 0.3 and decays as e^{-4 B tau}
+# Maxwellian start's a2 transient still moves T (not measured here); it decays as e^{-4 B tau}, e^{-21} after
+# 3 tau at alpha = 0.3
 MIN_RELAX_TAU = 3.0
 
 
