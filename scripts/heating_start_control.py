@@ -27,14 +27,17 @@ import numpy as np
 
 
 def analyse(path, n_boot=200):
-    from granular_jax.dsmc.energy_balance import controlled_mean
+    from granular_jax.dsmc.energy_balance import controlled_mean, controlled_temperatures, kick_start_mean
     from granular_jax.dsmc.ensemble import kovacs_statistics, pooled_final_stage
 
-    # T with the noises' control variates only (the package's default adds the start's too, jointly: beside)
+    # T with the noises' control variates only (the package's default adds the start's too, jointly: beside,
+    # from the same record rather than a second read of the run file)
     tau, Z, rec, arrays, headers, k = pooled_final_stage([path], start_control=False)
-    Zp = pooled_final_stage([path])[1]
     h = headers[0]
     st = h["settings"]
+    m0 = kick_start_mean(h["programme"])
+    cv = controlled_temperatures(rec, st["alpha"], st["dim"], st["particles"], T_start_mean=m0)
+    Zp = rec["T"] if cv is None else cv[0]
     T_s = h["stages"][k]["T_s"]  # the final drive's steady T: the kick's target F
     if rec["T_start"] is None:
         raise SystemExit(f"{path}: no per-realisation T_start (a run saved before control variates)")
