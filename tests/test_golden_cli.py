@@ -10,7 +10,9 @@ fixed and the engine is deterministic.
 
 Bit-identity holds on the same hardware and software (docs/dsmc.md): XLA:CPU compiles for the CPU it runs
 on, and on another CPU float32 sums round differently (measured 2026-12-17 on an AMD EPYC against the file's
-machine: values equal to 1e-6 relative, one candidate in 23118 of the `cool` run). Where the file records a
+machine: values without an error of their own within 8e-5 relative (the `cool` run's rates; 1e-7 absolute
+for its near-zero energy-balance residual), values with one within 0.034 of it (`cool`'s a3), one candidate
+in 23118 (4e-5); the bounds below leave a 3-12x margin over these). Where the file records a
 machine (`make_golden_cli.machine()`) and it is this one, every value must be equal; elsewhere (and for the
 current file, written before machines were recorded, unless its values reproduce exactly) the contract is
 checked exactly -- keys, types, list lengths, array shapes and dtypes -- and the numbers to a tolerance
