@@ -424,7 +424,7 @@ def local_slope_B(
     B, n, nw = np.empty(len(lo)), np.empty(len(lo), int), np.empty(len(lo), int)
     err, bl, bh = (np.full(len(lo), np.nan) for _ in range(3))
     for j, (a, b) in enumerate(zip(lo, hi)):
-        inw = (tau >= a) & (tau <= b * (1 + 1e-12))
+        inw = in_window(tau, a, b)
         Bj, _, nj, _, _ = _slopes(tau, curves, errs, s, s_var, sign, inw, **opts, mu=mu)
         B[j], n[j], nw[j] = Bj[0], nj[0], inw.sum()
         boot = Bj[1:][np.isfinite(Bj[1:])]

@@ -146,7 +146,7 @@ def curvature(tau, a2, a2_err, a2s, a2s_err, window):
 def local_slope_mean_curve(tau, a2, a2_err, a2s, a2s_err, width, tau_max, weights="inverse-variance"):
     """B_eff(tau) in sliding windows of `width` on a mean curve, independent-points errors; the cut and
     weights of every window from one line through all the data (as `local_slope_B` does)."""
-    from granular_jax.log_slope import _slopes
+    from granular_jax.log_slope import _slopes, in_window
 
     sign = 1 if a2[0] >= a2s else -1
     opts = dict(weights=weights, cut=3.0, bias_correction=True)
@@ -155,7 +155,7 @@ def local_slope_mean_curve(tau, a2, a2_err, a2s, a2s_err, width, tau_max, weight
     starts = tau[tau + width <= tau_max * (1 + 1e-12)]
     rows = []
     for a in starts:
-        inw = (tau >= a) & (tau <= (a + width) * (1 + 1e-12))
+        inw = in_window(tau, a, a + width)
         B, _, n, Be, _ = _slopes(tau, a2[None], a2_err[None], s, sv, sign, inw, **opts, mu=mu)
         rows.append((a + width / 2, _fin(B[0]), _fin(Be[0]), int(n[0]), int(inw.sum())))
     t, B, Be, n, nw = zip(*rows)
@@ -283,7 +283,7 @@ def summary(entries):
     the log-slope's error then gets the calibrated a2_s's term (dB/da2_s x its error) once, since the
     saved runs reuse the stored curve's calibration. (The ratio's bootstrap drew the run's own a2_s too, so
     the scaled stored error already holds a little of that term: an overcount of about 1% of the error,
-    left in as the conservative side; a second review measured it.)"""
+    left in as the conservative side; a second review's estimate, not measured here.)"""
     runs = {e["alpha"]: e for e in entries if e["per_realisation"]}
     ratio = {
         a: {
