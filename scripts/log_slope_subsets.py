@@ -36,7 +36,9 @@ def main(argv=None):
         Bs = []
         for k in range(R.shape[0] // args.size):
             part = R[k * args.size : (k + 1) * args.size]
-            f = log_slope_B(d.tau, per_realisation=part, a2_steady=cal["a2_steady"], alpha=args.alpha, n_bootstrap=0)
+            f = log_slope_B(
+                d.tau, per_realisation=part, a2_steady=cal["a2_steady"], alpha=args.alpha, dim=d.dim, n_bootstrap=0
+            )
             Bs.append(float(f.B))
         blocks[path] = Bs
         v = np.array(Bs)
