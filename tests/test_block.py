@@ -94,8 +94,17 @@ def _same(a, b, rtol=1e-5):
     np.testing.assert_allclose(r2.velocities(), r1.velocities(), rtol=0, atol=1e-4)
 
 
-@pytest.mark.parametrize("K", [3, 8])
-@pytest.mark.parametrize("scheme", ["lazy", "kicks"])
+# (lazy, 8) and (kicks, 3) in the default suite, the other two pairs in the slow one (~45 s of compiling:
+# the default suite's 10-minute budget)
+@pytest.mark.parametrize(
+    "K,scheme",
+    [
+        (8, "lazy"),
+        (3, "kicks"),
+        pytest.param(3, "lazy", marks=pytest.mark.slow),
+        pytest.param(8, "kicks", marks=pytest.mark.slow),
+    ],
+)
 def test_block_is_the_one_pair_process(K, scheme):
     _same(_run(1, scheme=scheme), _run(K, scheme=scheme))
 

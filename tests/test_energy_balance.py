@@ -25,7 +25,7 @@ def _series(scheme, R=256, N=64, tau=10.0, alpha=0.3, seed=3, dim=2):
     return cal.steady_series(r, tau=tau, relax_tau=2.0, dtau=0.25)
 
 
-@pytest.mark.parametrize("scheme,dim", [("lazy", 2), ("kicks", 2), ("lazy", 3)])
+@pytest.mark.parametrize("scheme,dim", [("lazy", 2), ("kicks", 2), pytest.param("lazy", 3, marks=pytest.mark.slow)])
 def test_the_window_noises_have_zero_mean(scheme, dim):
     # Y (eb-y) and M (eb-m) have mean exactly 0 whatever the state. Tolerance: 3.5 standard errors of the 256
     # realisations' mean. It could be false: without the centring's (1 - 1/N) Y's mean would be xi^2 W / N

@@ -24,7 +24,8 @@ from granular_jax.programme import Drive, Duration, Programme, Stage, SteadyStat
 KW = dict(alpha=0.3, dim=2, particles=32, seed=3, chunk=41, progress=False)
 
 
-@pytest.mark.parametrize("scheme", ["lazy", "kicks"])
+# kicks over workers in the slow suite (~12 s); the sharded loop's kicks stay in tests/test_sharding.py
+@pytest.mark.parametrize("scheme", ["lazy", pytest.param("kicks", marks=pytest.mark.slow)])
 def test_workers_bit_identical_to_one_process(scheme):
     # 7 realisations over 2 workers (4 + 3): a crossing, a rescale, outputs and a Gaussian kick
     one = Runner(devices=ONE, realisations=7, scheme=scheme, **KW)
@@ -136,7 +137,7 @@ def test_default_processes_and_refusals(monkeypatch):
     assert isinstance(make_runner(processes=1, realisations=4, **KW), Runner)
 
 
-@pytest.mark.parametrize("dim,N", [(3, 64), (2, 64)])
+@pytest.mark.parametrize("dim,N", [(3, 64), pytest.param(2, 64, marks=pytest.mark.slow)])  # disks: slow suite (~19 s)
 def test_default_block_bit_identical_over_workers_and_realisation_counts(dim, N):
     # at the default K (spheres K = 1, disks K = 8 from N = 512): one device, two workers, and the same
     # realisations among more, with a synchronisation between (its moments must not depend on R either)

@@ -81,7 +81,7 @@ def test_sonine_engine_against_scipy_dop853(alpha, protocol, R, tau_w, F):
     assert np.max(np.abs(res.beta_minus_1 - bm1_ref)) < 1e-6 * scale + 1e-13
 
 
-@pytest.mark.parametrize("alpha", [0.99, 0.999])
+@pytest.mark.parametrize("alpha", [pytest.param(0.99, marks=pytest.mark.slow), 0.999])  # 0.99: slow suite (~19 s)
 def test_near_elastic_curve_against_explicit_solver(alpha):
     # Stiff (B ~ 1/(1 - alpha)): the engine switches to implicit Kvaerno5 with atol scaled to the
     # hump (~1e-7 .. 1e-10 here). Check it against explicit Tsit5 with a tiny atol and many steps.
@@ -211,7 +211,7 @@ def test_table_II_sign_pattern(engine):
         (jnp.float32, th.ALPHA_C),
         (jnp.float64, th.ALPHA_C),
         (jnp.float32, 0.95),
-        (jnp.float64, 0.99),
+        pytest.param(jnp.float64, 0.99, marks=pytest.mark.slow),  # ~19 s; 1 - 1e-6 is the harder case
         (jnp.float64, 1 - 1e-6),
     ],
 )
