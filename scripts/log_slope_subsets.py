@@ -32,13 +32,21 @@ def main(argv=None):
     for path in args.runs:
         d = kurtosis_decay(path)
         R = np.asarray(d.a2)
+        if R.shape[0] < args.size:
+            raise SystemExit(
+                f"--size {args.size} is more than {path}'s {R.shape[0]} realisations: choose a smaller --size"
+            )
         cal = d.calibration
         Bs = []
         for k in range(R.shape[0] // args.size):
             part = R[k * args.size : (k + 1) * args.size]
-            f = log_slope_B(
-                d.tau, per_realisation=part, a2_steady=cal["a2_steady"], alpha=args.alpha, dim=d.dim, n_bootstrap=0
-            )
+            try:
+                f = log_slope_B(
+                    d.tau, per_realisation=part, a2_steady=cal["a2_steady"], alpha=args.alpha, dim=d.dim, n_bootstrap=0
+                )
+            except ValueError as e:  # too few resolved points in a block: say which, in one line
+                msg = f"block {k} of {path} (--size {args.size}): {e}; a larger --size resolves more"
+                raise SystemExit(msg) from None
             Bs.append(float(f.B))
         blocks[path] = Bs
         v = np.array(Bs)
@@ -47,6 +55,8 @@ def main(argv=None):
             f"{path}: {len(v)} blocks of {args.size}, B = {np.round(v, 3).tolist()}, mean {v.mean():.4f}, sd {sd:.4f}"
         )
     v = np.concatenate([np.array(b) for b in blocks.values()])
+    if len(v) < 2:
+        raise SystemExit(f"only {len(v)} block of --size {args.size}: a scatter needs at least 2 (a smaller --size)")
     sd = float(v.std(ddof=1))
     print(
         f"all: {len(v)} blocks, mean {v.mean():.4f}, sd {sd:.4f}"
