@@ -220,7 +220,7 @@ class Runner:
     def _rate_int(self):
         """gamma (drag) or gamma_G (gaussian) in internal units (a rate: internal time is t x scale)."""
         g = {"white": 0.0, "drag": self.thermostat.drag, "gaussian": self.gamma_G}[self.thermostat.kind]
-        return jnp.asarray(self._pad(g / self.scale), self.np_dtype)
+        return np.asarray(self._pad(g / self.scale), self.np_dtype)
 
     def _clock(self, dt_phys):
         """Internal loop clock of a stage-relative physical interval: t x scale, or under the Gaussian
@@ -238,7 +238,7 @@ class Runner:
         )
 
     def _xi2_int(self):
-        return jnp.asarray(self._pad(self.xi2 / self.scale**3), self.np_dtype)
+        return np.asarray(self._pad(self.xi2 / self.scale**3), self.np_dtype)
 
     @float64
     def start_stage(self):
@@ -271,19 +271,22 @@ class Runner:
         cfg = self._cfg(crossing, count_stop=n_stop is not None)
         tt = np.broadcast_to(np.asarray(t_target, float), (self.R,))
         target = np.where(np.isinf(tt), np.inf, self._clock(tt - self.t0))
-        target = jnp.asarray(self._pad(target), self.np_dtype)
+        # host arrays go to the jitted calls as they are: jit places them straight into the state's sharding
+        # (a jnp array would first land on one device and be resharded: ~0.3 ms each per call on a CPU)
+        target = np.asarray(self._pad(target), self.np_dtype)
         Tc = np.zeros(self.R) if T_cross is None else np.asarray(T_cross, float) / self.scale**2
-        Tc = jnp.asarray(self._pad(np.broadcast_to(Tc, (self.R,))), self.np_dtype)
-        alpha = jnp.asarray(self.alpha, self.np_dtype)
+        Tc = np.asarray(self._pad(np.broadcast_to(Tc, (self.R,))), self.np_dtype)
+        alpha = np.asarray(self.alpha, self.np_dtype)
         xi2, rate = self._xi2_int(), self._rate_int()
-        max_iter = jnp.asarray(max(1, self.chunk // self.groups), jnp.int32)  # `chunk` iterations per call
-        ns = jnp.full((self.Rp,), np.iinfo(np.int32).max if n_stop is None else int(n_stop), jnp.int32)
+        max_iter = np.asarray(max(1, self.chunk // self.groups), np.int32)  # `chunk` iterations per call
+        ns = np.full((self.Rp,), np.iinfo(np.int32).max if n_stop is None else int(n_stop), np.int32)
         c0 = self.counts()[0]
         try:
             while True:
                 self.state, it, more = _guarded(
                     self._advance, self.state, alpha, xi2, rate, target, Tc, ns, max_iter, cfg=cfg, groups=self.groups
                 )
+                it, more = jax.device_get((it, more))  # one host transfer for both
                 it = np.asarray(it).reshape(-1)  # loop iterations of each group (devices x groups)
                 if bar is not None:
                     bar.update(int(np.sum(it)) // it.size)
@@ -302,13 +305,15 @@ class Runner:
         cfg = self._cfg(0)  # the synchronisation does not depend on the crossing flag
         s = self.state
         R = self.R
+        # the tallies (and the stop times) read back in one transfer: a read per array costs a host round trip
+        gs2, gq, n_acc, t_stop = jax.device_get((s.gs2, s.gq, s.n_acc, s.t_stop if t_sync is None else None))
         if t_sync is None:
-            t_int = np.asarray(s.t_stop, float)[:R]
+            t_int = np.asarray(t_stop, float)[:R]
         else:
             t_int = self._clock(np.broadcast_to(np.asarray(t_sync, float), (self.R,)) - self.t0)
-        gs2 = np.asarray(s.gs2, float)[:R] * self.scale**2
-        gq = np.asarray(s.gq, float)[:R] * self.scale**2
-        n_acc = np.asarray(s.n_acc)[:R]
+        gs2 = np.asarray(gs2, float)[:R] * self.scale**2
+        gq = np.asarray(gq, float)[:R] * self.scale**2
+        n_acc = np.asarray(n_acc)[:R]
         ev = np.zeros(self.R) if extra_var is None else np.asarray(extra_var, float) / self.scale**2
         # Gaussian thermostat: the loop's velocities are v e^{-gamma_G t}, its clock s; at the sync
         # e^{gamma_G t} = 1 + gamma_G s and t = ln(1 + gamma_G s)/gamma_G (1 and s elsewhere)
@@ -323,10 +328,11 @@ class Runner:
             s,
             self._xi2_int(),
             self._rate_int(),
-            jnp.asarray(self._pad(t_int), self.np_dtype),
-            jnp.asarray(self._pad(ev), self.np_dtype),
+            np.asarray(self._pad(t_int), self.np_dtype),
+            np.asarray(self._pad(ev), self.np_dtype),
             cfg=cfg,
         )
+        T_int, a2, a3 = jax.device_get((T_int, a2, a3))
         T_int = np.asarray(T_int, float)[:R]
         T = T_int * (self.scale * grow) ** 2
         self.t0 = self.t0 + dt_phys
@@ -365,9 +371,10 @@ class Runner:
     def counts(self):
         """(candidates, accepted collisions) since the stage start, summed over the realisations (int)."""
         s = self.state
+        n_cand, n_acc = jax.device_get((s.n_cand, s.n_acc))
         return (
-            int(np.sum(np.asarray(s.n_cand, np.int64)[: self.R])),
-            int(np.sum(np.asarray(s.n_acc, np.int64)[: self.R])),
+            int(np.sum(np.asarray(n_cand, np.int64)[: self.R])),
+            int(np.sum(np.asarray(n_acc, np.int64)[: self.R])),
         )
 
     @float64
