@@ -9,6 +9,7 @@ diffrax (`sonine`), and ensemble DSMC (`granular_jax.dsmc`).
 # the Sonine ODEs, the fits, the runs) switch x64 on for their own call only (granular_jax.precision).
 
 from . import theory as theory
+from .compile_cache import use_compile_cache as use_compile_cache
 from .cores import use_all_cores as use_all_cores
 from .precision import float64 as float64
 from .programme import Drive as Drive

@@ -56,6 +56,9 @@ def main(argv=None):
     from ..cores import use_all_cores
 
     use_all_cores()  # one CPU device per core, before JAX starts (granular_jax.cores)
+    from ..compile_cache import use_compile_cache
+
+    use_compile_cache()  # compiled programs kept per host between runs (granular_jax.compile_cache)
     import equinox as eqx
 
     from ..programme import ProgrammeError

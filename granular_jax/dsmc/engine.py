@@ -376,23 +376,25 @@ _GROW_MESSAGE = (
 )
 
 
-def _check_lag(state, rate, cfg):
+# A guard's message by its bit in the `fault` word that `advance` and `synchronise` return (0: none). A flag
+# read by the host rather than `eqx.error_if`, whose host callback keeps JAX from storing the compiled program
+# in its persistent cache (granular_jax.compile_cache); the Runner raises the message (runner._raise_fault).
+GUARD_MESSAGES = {1: _WRAP_MESSAGE, 2: _LAG_MESSAGE, 4: _GROW_MESSAGE}
+
+
+def _fault_lag(state, rate, cfg):
     """Drag crossing stages track e^{2 gamma t_i} (engine._step), the Gaussian thermostat's co-moving
-    velocities fall as 1/(1 + gamma_G s): raise before either leaves float32's range."""
+    velocities fall as 1/(1 + gamma_G s): bit 2 / 4 before either leaves float32's range."""
     if cfg.thermostat == "drag" and cfg.crossing:
-        t = eqx.error_if(state.t, jnp.any((~state.done) & (2 * rate * state.t > _LAG_LIMIT)), _LAG_MESSAGE)
-        return eqx_replace(state, t=t)
+        return jnp.where(jnp.any((~state.done) & (2 * rate * state.t > _LAG_LIMIT)), 2, 0).astype(jnp.int32)
     if cfg.thermostat == "gaussian":
-        t = eqx.error_if(state.t, jnp.any((~state.done) & (rate * state.t > _GROW_LIMIT)), _GROW_MESSAGE)
-        return eqx_replace(state, t=t)
-    return state
+        return jnp.where(jnp.any((~state.done) & (rate * state.t > _GROW_LIMIT)), 4, 0).astype(jnp.int32)
+    return jnp.zeros((), jnp.int32)
 
 
-def _check_counter(state, before):
-    """Raise if the uint32 counter wrapped since `before` (a call draws far fewer than 2^32 candidates). The
-    check guards the counter leaf alone: on the whole state, error_if's cond would copy every array."""
-    counter = eqx.error_if(state.counter, jnp.any(state.counter < before), _WRAP_MESSAGE)
-    return eqx_replace(state, counter=counter)
+def _fault_counter(state, before):
+    """Bit 1 if the uint32 counter wrapped since `before` (a call draws far fewer than 2^32 candidates)."""
+    return jnp.where(jnp.any(state.counter < before), 1, 0).astype(jnp.int32)
 
 
 @eqx.debug.assert_max_traces(max_traces=None)  # counts traces only: trace_counts()
@@ -402,14 +404,14 @@ def _advance(state: Ensemble, alpha, xi2, rate, target, T_cross, n_stop, max_ite
     Each block runs its own loop to completion (or `max_iter`), so its state stays in the core's cache
     while it is stepped (a loop over all realisations at once streams the whole ensemble from memory
     every iteration). Realisations never interact, so the blocking changes no trajectory.
-    Returns (state, iterations per group (groups,), any realisation still active).
+    Returns (state, iterations per group (groups,), any realisation still active, fault (GUARD_MESSAGES)).
     """
     dt = state.vs.dtype
     alpha = jnp.asarray(alpha, dt)
     counter0 = state.counter
     if groups == 1:
         state, it, more = _advance_group(state, alpha, xi2, rate, target, T_cross, n_stop, max_iter, cfg)
-        return _check_lag(_check_counter(state, counter0), rate, cfg), it[None], more
+        return state, it[None], more, _fault_counter(state, counter0) | _fault_lag(state, rate, cfg)
 
     def split(x):
         return x.reshape((groups, x.shape[0] // groups) + x.shape[1:])
@@ -421,7 +423,7 @@ def _advance(state: Ensemble, alpha, xi2, rate, target, T_cross, n_stop, max_ite
     per = (state, xi2, rate, target, T_cross, n_stop)
     state, it, more = jax.lax.map(one, jax.tree_util.tree_map(split, per))
     state = jax.tree_util.tree_map(lambda x: x.reshape((-1,) + x.shape[2:]), state)
-    return _check_lag(_check_counter(state, counter0), rate, cfg), it, jnp.any(more)
+    return state, it, jnp.any(more), _fault_counter(state, counter0) | _fault_lag(state, rate, cfg)
 
 
 @functools.partial(jax.jit, static_argnames=("cfg", "groups"))
@@ -448,7 +450,7 @@ def _synchronise(state: Ensemble, xi2, rate, t_sync, extra_var, cfg: Config):
     and renormalise so that the internal temperature is 1; the clock restarts at t_sync = 0.
 
     `extra_var` (R,) adds an instantaneous Gaussian kick (internal variance per component).
-    Returns (state, lam, T_int, a2, a3) with lam the velocity factor applied
+    Returns (state, lam, T_int, a2, a3, fault) with lam the velocity factor applied
     (physical scale must be divided by lam) and T_int, a2, a3 measured before renormalising.
     """
     counter0 = state.counter
@@ -496,7 +498,7 @@ def _synchronise(state: Ensemble, xi2, rate, t_sync, extra_var, cfg: Config):
         T_adapt=jnp.ones((R,), T_int.dtype),  # the internal T after renormalising
         **extra,
     )
-    return _check_counter(state, counter0), lam, T_int, a2, a3
+    return state, lam, T_int, a2, a3, _fault_counter(state, counter0)
 
 
 _SYNC_PARTICLES = 2**14  # particles per block of the synchronisation (below), in blocks of at least 16 rows
@@ -579,8 +581,8 @@ def sharded(mesh, axis: str = "r"):
     device runs its own candidate loop on its block of realisations (no communication inside the
     loop). A realisation's trajectory depends only on (seed, r), never on how many realisations run
     beside it, so the results are bit-identical to one device. The sharded `advance` returns the
-    iteration counts per group (shape (devices * groups,), `groups` per device) and the `more` flag per
-    device (shape (devices,)).
+    iteration counts per group (shape (devices * groups,), `groups` per device) and the `more` flag and the
+    `fault` word per device (shape (devices,)); the sharded `synchronise` its `fault` word per device.
     """
     from jax.sharding import PartitionSpec as P
 
@@ -588,20 +590,18 @@ def sharded(mesh, axis: str = "r"):
 
     def adv(state, alpha, xi2, rate, target, T_cross, n_stop, max_iter, *, cfg, groups=1):
         def local(st, a, x, rt, tg, tc, ns, mi):
-            st, it, more = _advance(st, a, x, rt, tg, tc, ns, mi, cfg, groups)
-            return st, it, more[None]
+            st, it, more, fault = _advance(st, a, x, rt, tg, tc, ns, mi, cfg, groups)
+            return st, it, more[None], fault[None]
 
-        f = jax.shard_map(local, mesh=mesh, in_specs=(r, s, r, r, r, r, r, s), out_specs=(r, r, r), check_vma=False)
+        f = jax.shard_map(local, mesh=mesh, in_specs=(r, s, r, r, r, r, r, s), out_specs=(r, r, r, r), check_vma=False)
         return f(state, alpha, xi2, rate, target, T_cross, n_stop, max_iter)
 
     def syn(state, xi2, rate, t_sync, extra_var, *, cfg):
-        f = jax.shard_map(
-            lambda st, x, rt, ts, ev: _synchronise(st, x, rt, ts, ev, cfg),
-            mesh=mesh,
-            in_specs=(r, r, r, r, r),
-            out_specs=(r, r, r, r, r),
-            check_vma=False,
-        )
+        def local(st, x, rt, ts, ev):
+            *out, fault = _synchronise(st, x, rt, ts, ev, cfg)
+            return *out, fault[None]
+
+        f = jax.shard_map(local, mesh=mesh, in_specs=(r, r, r, r, r), out_specs=(r,) * 6, check_vma=False)
         return f(state, xi2, rate, t_sync, extra_var)
 
     return (jax.jit(adv, static_argnames=("cfg", "groups")), jax.jit(syn, static_argnames=("cfg",)))

@@ -183,6 +183,18 @@ class _Pool:
         except (AttributeError, OSError):
             cpus = [None]
         flags = " ".join(f for f in os.environ.get("XLA_FLAGS", "").split() if "host_platform_device_count" not in f)
+        import jax
+
+        # the workers keep their compiled programs where this process does (granular_jax.compile_cache)
+        cache = jax.config.jax_compilation_cache_dir
+        cache_env = (
+            {}
+            if not cache
+            else dict(
+                JAX_COMPILATION_CACHE_DIR=str(cache),
+                JAX_PERSISTENT_CACHE_MIN_COMPILE_TIME_SECS=str(jax.config.jax_persistent_cache_min_compile_time_secs),
+            )
+        )
         self.procs, self.sends, self.recvs = [], [], []
         for k in range(processes):
             cpu = cpus[k % len(cpus)]
@@ -197,6 +209,7 @@ class _Pool:
                 OPENBLAS_NUM_THREADS="1",  # threads started before the pinning stay where the parent's are
                 # the package as this process imports it (a notebook's sys.path.insert, a checkout)
                 PYTHONPATH=os.pathsep.join([_PACKAGE_ROOT] + [x for x in [os.environ.get("PYTHONPATH")] if x]),
+                **cache_env,
             )
             p = subprocess.Popen(
                 [sys.executable, "-c", "from granular_jax.dsmc.processes import _serve; _serve()"],

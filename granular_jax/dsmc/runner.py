@@ -283,10 +283,12 @@ class Runner:
         c0 = self.counts()[0]
         try:
             while True:
-                self.state, it, more = _guarded(
+                state, it, more, fault = _guarded(
                     self._advance, self.state, alpha, xi2, rate, target, Tc, ns, max_iter, cfg=cfg, groups=self.groups
                 )
-                it, more = jax.device_get((it, more))  # one host transfer for both
+                it, more, fault = jax.device_get((it, more, fault))  # one host transfer for all three
+                _raise_fault(fault)  # (before the state is kept: a guard's call leaves the state as it was)
+                self.state = state
                 it = np.asarray(it).reshape(-1)  # loop iterations of each group (devices x groups)
                 if bar is not None:
                     bar.update(int(np.sum(it)) // it.size)
@@ -323,7 +325,7 @@ class Runner:
         dt_phys = s_phys if g == 0 else np.log1p(g * s_phys) / g
         gs2 = gs2 * grow**2  # (approximate under "gaussian": every collision counted at the sync's factor)
         gq = gq * grow**2
-        self.state, lam, T_int, a2, a3 = _guarded(
+        state, lam, T_int, a2, a3, fault = _guarded(
             self._synchronise,
             s,
             self._xi2_int(),
@@ -332,7 +334,9 @@ class Runner:
             np.asarray(self._pad(ev), self.np_dtype),
             cfg=cfg,
         )
-        T_int, a2, a3 = jax.device_get((T_int, a2, a3))
+        T_int, a2, a3, fault = jax.device_get((T_int, a2, a3, fault))
+        _raise_fault(fault)
+        self.state = state
         T_int = np.asarray(T_int, float)[:R]
         T = T_int * (self.scale * grow) ** 2
         self.t0 = self.t0 + dt_phys
@@ -387,15 +391,17 @@ class EngineGuardError(ValueError):
 
 
 def _guarded(fn, *args, **kwargs):
-    """Call a jitted engine function; a guard's `eqx.error_if` reaches the host as a JaxRuntimeError whose
-    text buries the message in a traceback: re-raise it as one line (the CLI prints it, exit 2)."""
-    try:  # (dispatch is asynchronous: the guard fires when the result is ready, so wait for it here)
-        return jax.block_until_ready(fn(*args, **kwargs))
-    except jax.errors.JaxRuntimeError as e:
-        for message in (engine._WRAP_MESSAGE, engine._LAG_MESSAGE, engine._GROW_MESSAGE):
-            if message in str(e):
-                raise EngineGuardError(message) from None
-        raise
+    """Call a jitted engine function and wait for it (dispatch is asynchronous)."""
+    return jax.block_until_ready(fn(*args, **kwargs))
+
+
+def _raise_fault(fault):
+    """The engine's guards (counter wrap, drag or Gaussian-thermostat range, engine.GUARD_MESSAGES) come back
+    as bits of a `fault` word (one per device): raise the first as one line (the CLI prints it, exit 2)."""
+    word = int(np.bitwise_or.reduce(np.asarray(fault, np.int32).reshape(-1)))
+    for bit, message in engine.GUARD_MESSAGES.items():
+        if word & bit:
+            raise EngineGuardError(message)
 
 
 def _kick_every(value, N):
