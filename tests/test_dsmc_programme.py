@@ -320,8 +320,8 @@ def test_extremum_fit_outside_the_grid_or_at_its_bound_gives_none():
 @pytest.mark.parametrize("devices, group_size", [(1, None), (2, None), (1, 1)])
 def test_a_wrapping_candidate_counter_is_an_error_not_a_repeated_stream(devices, group_size):
     """rng.py's uint32 counter: a realisation 2^32 candidates in would reuse its random words; the loop
-    (one device, sharded, in groups) and the synchronisation flag the wrap (engine.GUARD_MESSAGES) and the Runner raises,
-    naming the cause."""
+    (one device, sharded, in groups) and the synchronisation flag the wrap (engine.GUARD_MESSAGES) and the
+    Runner raises, naming the cause."""
     import equinox as eqx
     import jax
     import jax.numpy as jnp
