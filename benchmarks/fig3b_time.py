@@ -2,6 +2,7 @@
 
     python benchmarks/fig3b_time.py                    # the issue's command: N = 1024, 16384 realisations
     python benchmarks/fig3b_time.py --realisations 2048 --json
+    python benchmarks/fig3b_time.py --xla-cache DIR    # XLA's compiled programs from DIR (a second run: warm)
 
 Runs, as a user would, in a fresh process with an empty calibration cache (a temporary
 GRANULAR_JAX_CACHE), the one command
@@ -12,7 +13,10 @@ GRANULAR_JAX_CACHE), the one command
 and prints its wall time (compilation and calibration included), the extremum's beta - 1 with its error
 and S/N, the calibration's share of that error (c_err/(2c) against beta_minus_1_err), the majorant
 violations, and the machine's load before and after. Nothing is timed inside the package: the clock is
-this script's, around the subprocess.
+this script's, around the subprocess. By default XLA's compilation cache lives in that temporary
+directory too (granular_jax.compile_cache), so the run compiles everything, as a new user's first run
+does; `--xla-cache DIR` keeps it in DIR instead (JAX_COMPILATION_CACHE_DIR), so that a second run with the
+same DIR shows the time without the compiling, the calibration still computed afresh.
 """
 
 from __future__ import annotations
@@ -31,6 +35,7 @@ def main(argv=None):
     p.add_argument("--particles", type=int, default=1024)
     p.add_argument("--realisations", type=int, default=16384)
     p.add_argument("--json", action="store_true")
+    p.add_argument("--xla-cache", metavar="DIR", help="XLA compilation cache directory (default: a fresh one)")
     a = p.parse_args(argv)
     cmd = [
         sys.executable,
@@ -61,6 +66,9 @@ def main(argv=None):
     with tempfile.TemporaryDirectory() as cache:
         env = dict(os.environ, GRANULAR_JAX_CACHE=cache)
         env.pop("XLA_FLAGS", None)  # the defaults a new user gets
+        env.pop("JAX_COMPILATION_CACHE_DIR", None)
+        if a.xla_cache:
+            env["JAX_COMPILATION_CACHE_DIR"] = os.path.abspath(a.xla_cache)
         load0 = os.getloadavg()
         t0 = time.perf_counter()
         out = subprocess.run(cmd, env=env, capture_output=True, text=True)
@@ -88,12 +96,14 @@ def main(argv=None):
         "load_before": load0,
         "load_after": load1,
         "cpus": os.cpu_count(),
+        "xla_cache": a.xla_cache,
     }
     if a.json:
         print(json.dumps(res))
         return res
     print(f"Fig. 3(b): {res['command']}")
-    print(f"  wall (fresh process, empty calibration cache)  {wall:.1f} s")
+    xla = f"XLA cache {a.xla_cache}" if a.xla_cache else "empty XLA cache"
+    print(f"  wall (fresh process, empty calibration cache, {xla})  {wall:.1f} s")
     print(f"  extremum  tau = {ext['tau']:.3f}   beta - 1 = {b:.3e} +- {be:.2e}   S/N = {res['signal_to_noise']:.1f}")
     print(f"  calibration c_err/(2c) = {cal_part:.2e}  (run's own error {res['run_error_without_calibration']:.2e})")
     print(
