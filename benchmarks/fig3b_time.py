@@ -69,6 +69,7 @@ def main(argv=None):
         env.pop("JAX_COMPILATION_CACHE_DIR", None)
         if a.xla_cache:
             env["JAX_COMPILATION_CACHE_DIR"] = os.path.abspath(a.xla_cache)
+            env["JAX_PERSISTENT_CACHE_MIN_COMPILE_TIME_SECS"] = "0.5"  # the package's own threshold
         load0 = os.getloadavg()
         t0 = time.perf_counter()
         out = subprocess.run(cmd, env=env, capture_output=True, text=True)

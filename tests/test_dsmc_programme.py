@@ -8,7 +8,7 @@ import pytest
 from granular_jax import theory
 from granular_jax.dsmc import engine, io, run_programme
 from granular_jax.dsmc.run import execute
-from granular_jax.dsmc.runner import Runner
+from granular_jax.dsmc.runner import EngineGuardError, Runner
 from granular_jax.programme import (
     Drive,
     Duration,
@@ -343,11 +343,12 @@ def test_a_wrapping_candidate_counter_is_an_error_not_a_repeated_stream(devices,
     r.start_stage()
     r.run_until(0.05)  # far from the wrap: fine
     r.state = eqx.tree_at(lambda s: s.counter, r.state, jnp.full_like(r.state.counter, 2**32 - 5))
-    with pytest.raises(Exception, match="counter wrapped"):
+    before = np.asarray(r.state.vs).copy()
+    with pytest.raises(EngineGuardError, match="counter wrapped"):
         r.run_until(0.5)
-        jax.block_until_ready(r.state.counter)
+    np.testing.assert_array_equal(np.asarray(r.state.vs), before)  # the call's state is not kept
     # a sync at the last counter value wraps it too
     r.state = eqx.tree_at(lambda s: s.counter, r.state, jnp.full_like(r.state.counter, 2**32 - 1))
-    with pytest.raises(Exception, match="counter wrapped"):
+    with pytest.raises(EngineGuardError, match="counter wrapped"):
         r.sync()
-        jax.block_until_ready(r.state.counter)
+    np.testing.assert_array_equal(np.asarray(r.state.vs), before)

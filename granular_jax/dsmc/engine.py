@@ -30,7 +30,7 @@ from . import rng, thermostat
 from .collisions import beta1, velocity_change
 from .state import Config, Ensemble
 
-__all__ = ["advance", "synchronise", "sharded", "trace_counts"]
+__all__ = ["advance", "synchronise", "sharded", "trace_counts", "raise_fault", "EngineGuardError", "GUARD_MESSAGES"]
 
 _WRAP_MESSAGE = (
     "a realisation's uint32 candidate counter wrapped past 2^32 (its random stream would repeat): "
@@ -382,6 +382,21 @@ _GROW_MESSAGE = (
 GUARD_MESSAGES = {1: _WRAP_MESSAGE, 2: _LAG_MESSAGE, 4: _GROW_MESSAGE}
 
 
+class EngineGuardError(ValueError):
+    """A guard inside the jitted loop fired (counter wrap, drag or Gaussian-thermostat range): one line."""
+
+
+def raise_fault(fault):
+    """Raise the first guard set in a `fault` word of `advance` or `synchronise` (one per device when sharded)
+    as an `EngineGuardError` with its one-line message; nothing when every word is 0."""
+    import numpy as np
+
+    word = int(np.bitwise_or.reduce(np.asarray(fault, np.int32).reshape(-1)))
+    for bit, message in GUARD_MESSAGES.items():
+        if word & bit:
+            raise EngineGuardError(message)
+
+
 def _fault_lag(state, rate, cfg):
     """Drag crossing stages track e^{2 gamma t_i} (engine._step), the Gaussian thermostat's co-moving
     velocities fall as 1/(1 + gamma_G s): bit 2 / 4 before either leaves float32's range."""
@@ -433,14 +448,17 @@ def advance(state: Ensemble, alpha, xi2, rate, target, T_cross, n_stop, max_iter
     realisations: `groups` blocks of R / groups realisations, stepped one block after the other).
 
     A pause at `max_iter` leaves the state exactly as if the loop had gone on:
-    chunking never changes a trajectory. Returns (state, iterations per group (groups,), more).
+    chunking never changes a trajectory. Returns (state, iterations per group (groups,), more, fault), `fault`
+    an int32 word of the guards that fired (GUARD_MESSAGES; 0: none), which the caller must check
+    (`raise_fault(fault)`): the function itself raises nothing.
     """
     return _advance(state, alpha, xi2, rate, target, T_cross, n_stop, max_iter, cfg, groups)
 
 
 @functools.partial(jax.jit, static_argnames=("cfg",))
 def synchronise(state: Ensemble, xi2, rate, t_sync, extra_var, *, cfg: Config):
-    """Synchronise every realisation at internal `t_sync`: see `_synchronise`."""
+    """Synchronise every realisation at internal `t_sync`: see `_synchronise` (its `fault` word, like
+    `advance`'s, is the caller's to check: `raise_fault`)."""
     return _synchronise(state, xi2, rate, t_sync, extra_var, cfg)
 
 

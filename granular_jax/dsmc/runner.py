@@ -22,6 +22,7 @@ from ..precision import float64
 from ..thermostats import check_thermostat
 from . import engine, rng
 from .collisions import beta1
+from .engine import EngineGuardError as EngineGuardError  # re-exported: raised by Runner calls
 from .initial import generator, maxwellian, sonine_or_gamma
 from .observables import a3_of_moments
 from .state import Config, new_ensemble
@@ -264,7 +265,7 @@ class Runner:
                 self._run_until(piece, crossing=0, T_cross=None, n_stop=None, bar=bar)
                 self.sync(piece)
         # (crossings and count stops end at a realisation's own event: no piece boundary to place there, so
-        # the engine's guard, engine._check_lag, stops such a stage that runs past gamma_G t = 27 instead)
+        # the engine's guard, engine._fault_lag, stops such a stage that runs past gamma_G t = 27 instead)
         self._run_until(t_target, crossing=crossing, T_cross=T_cross, n_stop=n_stop, bar=bar)
 
     def _run_until(self, t_target, *, crossing, T_cross, n_stop, bar):
@@ -283,11 +284,11 @@ class Runner:
         c0 = self.counts()[0]
         try:
             while True:
-                state, it, more, fault = _guarded(
+                state, it, more, fault = _call(
                     self._advance, self.state, alpha, xi2, rate, target, Tc, ns, max_iter, cfg=cfg, groups=self.groups
                 )
                 it, more, fault = jax.device_get((it, more, fault))  # one host transfer for all three
-                _raise_fault(fault)  # (before the state is kept: a guard's call leaves the state as it was)
+                engine.raise_fault(fault)  # (before the state is kept: a guard's call leaves the state as it was)
                 self.state = state
                 it = np.asarray(it).reshape(-1)  # loop iterations of each group (devices x groups)
                 if bar is not None:
@@ -325,7 +326,7 @@ class Runner:
         dt_phys = s_phys if g == 0 else np.log1p(g * s_phys) / g
         gs2 = gs2 * grow**2  # (approximate under "gaussian": every collision counted at the sync's factor)
         gq = gq * grow**2
-        state, lam, T_int, a2, a3, fault = _guarded(
+        state, lam, T_int, a2, a3, fault = _call(
             self._synchronise,
             s,
             self._xi2_int(),
@@ -335,7 +336,7 @@ class Runner:
             cfg=cfg,
         )
         T_int, a2, a3, fault = jax.device_get((T_int, a2, a3, fault))
-        _raise_fault(fault)
+        engine.raise_fault(fault)
         self.state = state
         T_int = np.asarray(T_int, float)[:R]
         T = T_int * (self.scale * grow) ** 2
@@ -386,22 +387,10 @@ class Runner:
         return np.asarray(self.state.v, float)[: self.R] * self.scale[:, None, None]
 
 
-class EngineGuardError(ValueError):
-    """A guard inside the jitted loop fired (counter wrap, drag or Gaussian-thermostat range): one line."""
-
-
-def _guarded(fn, *args, **kwargs):
-    """Call a jitted engine function and wait for it (dispatch is asynchronous)."""
+def _call(fn, *args, **kwargs):
+    """Call a jitted engine function and wait for it (dispatch is asynchronous; its guards come back in a
+    `fault` word, engine.raise_fault)."""
     return jax.block_until_ready(fn(*args, **kwargs))
-
-
-def _raise_fault(fault):
-    """The engine's guards (counter wrap, drag or Gaussian-thermostat range, engine.GUARD_MESSAGES) come back
-    as bits of a `fault` word (one per device): raise the first as one line (the CLI prints it, exit 2)."""
-    word = int(np.bitwise_or.reduce(np.asarray(fault, np.int32).reshape(-1)))
-    for bit, message in engine.GUARD_MESSAGES.items():
-        if word & bit:
-            raise EngineGuardError(message)
 
 
 def _kick_every(value, N):
