@@ -47,13 +47,10 @@ def dask_client(address=None, n_workers=2):
         # ... and each runs its DSMC in its own process (no worker processes of its own: cores x cores)
         os.environ.setdefault("GRANULAR_JAX_PROCESSES", "1")
         # ... and keeps its compiled programs where this process does (granular_jax.compile_cache)
-        import jax
+        from .compile_cache import child_environment
 
-        if jax.config.jax_compilation_cache_dir:
-            os.environ.setdefault("JAX_COMPILATION_CACHE_DIR", str(jax.config.jax_compilation_cache_dir))
-            os.environ.setdefault(
-                "JAX_PERSISTENT_CACHE_MIN_COMPILE_TIME_SECS", str(jax.config.jax_persistent_cache_min_compile_time_secs)
-            )
+        for name, value in child_environment().items():
+            os.environ.setdefault(name, value)
         cluster = LocalCluster(n_workers=n_workers, threads_per_worker=1, processes=True, dashboard_address=None)
     client = Client(address or cluster)
     try:

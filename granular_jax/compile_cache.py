@@ -36,7 +36,7 @@ import subprocess
 import sys
 from pathlib import Path
 
-__all__ = ["host_key", "compile_cache_dir", "use_compile_cache"]
+__all__ = ["host_key", "compile_cache_dir", "use_compile_cache", "child_environment"]
 
 # only programs that take this long to compile are stored (the loop and the synchronisation take seconds;
 # the many small eager operations would fill the directory for little)
@@ -139,3 +139,17 @@ def _reset_if_initialised():
         return
     if getattr(cc, "_cache_initialized", False) and getattr(cc, "_cache", None) is None and hasattr(cc, "reset_cache"):
         cc.reset_cache()
+
+
+def child_environment() -> dict:
+    """The environment variables that give a child process (a worker, a Dask worker) the cache directory and
+    threshold this process uses; empty when it uses none."""
+    import jax
+
+    cache = jax.config.jax_compilation_cache_dir
+    if not cache:
+        return {}
+    return {
+        "JAX_COMPILATION_CACHE_DIR": str(cache),
+        "JAX_PERSISTENT_CACHE_MIN_COMPILE_TIME_SECS": str(jax.config.jax_persistent_cache_min_compile_time_secs),
+    }

@@ -120,3 +120,15 @@ def test_the_command_line_stores_the_engine_programs_in_the_host_directory(tmp_p
     # (jit_advance / jit_synchronise on one device, jit_adv / jit_syn sharded over the CLI's one device per core)
     assert any(n.startswith("jit_adv") for n in names), names
     assert any(n.startswith("jit_syn") for n in names), names
+
+
+def test_child_processes_are_given_this_process_cache_directory():
+    env = compile_cache.child_environment()
+    if not jax.config.jax_compilation_cache_dir:
+        assert env == {}
+        return
+    assert env["JAX_COMPILATION_CACHE_DIR"] == str(jax.config.jax_compilation_cache_dir)
+    assert (
+        float(env["JAX_PERSISTENT_CACHE_MIN_COMPILE_TIME_SECS"])
+        == jax.config.jax_persistent_cache_min_compile_time_secs
+    )

@@ -378,7 +378,7 @@ _GROW_MESSAGE = (
 
 # A guard's message by its bit in the `fault` word that `advance` and `synchronise` return (0: none). A flag
 # read by the host rather than `eqx.error_if`, whose host callback keeps JAX from storing the compiled program
-# in its persistent cache (granular_jax.compile_cache); the Runner raises the message (runner._raise_fault).
+# in its persistent cache (granular_jax.compile_cache); `raise_fault` raises the message (the Runner calls it).
 GUARD_MESSAGES = {1: _WRAP_MESSAGE, 2: _LAG_MESSAGE, 4: _GROW_MESSAGE}
 
 

@@ -183,18 +183,9 @@ class _Pool:
         except (AttributeError, OSError):
             cpus = [None]
         flags = " ".join(f for f in os.environ.get("XLA_FLAGS", "").split() if "host_platform_device_count" not in f)
-        import jax
+        from ..compile_cache import child_environment
 
-        # the workers keep their compiled programs where this process does (granular_jax.compile_cache)
-        cache = jax.config.jax_compilation_cache_dir
-        cache_env = (
-            {}
-            if not cache
-            else dict(
-                JAX_COMPILATION_CACHE_DIR=str(cache),
-                JAX_PERSISTENT_CACHE_MIN_COMPILE_TIME_SECS=str(jax.config.jax_persistent_cache_min_compile_time_secs),
-            )
-        )
+        cache_env = child_environment()  # the workers keep their compiled programs where this process does
         self.procs, self.sends, self.recvs = [], [], []
         for k in range(processes):
             cpu = cpus[k % len(cpus)]
