@@ -6,7 +6,6 @@ import subprocess
 import sys
 
 import jax
-import jax.numpy as jnp
 import numpy as np
 import pytest
 
@@ -87,23 +86,15 @@ def test_the_engine_programs_have_no_host_callbacks_so_jax_can_store_them(case, 
         assert "callback" not in text.lower()
 
 
-def test_a_guard_fires_through_the_fault_word_with_its_message():
-    """The counter-wrap guard as the Runner sees it: one line naming the cause, the state left as it was;
-    `engine.raise_fault` reads any device's word."""
-    import equinox as eqx
-
-    r = Runner(alpha=0.3, dim=2, particles=16, realisations=3, seed=0, progress=False, devices=jax.devices()[:1])
-    r.init_velocities()
-    r.set_drive(1.0)
-    r.start_stage()
-    r.state = eqx.tree_at(lambda s: s.counter, r.state, jnp.full_like(r.state.counter, 2**32 - 5))
-    before = np.asarray(r.state.vs).copy()
-    with pytest.raises(EngineGuardError, match=re.escape(engine.GUARD_MESSAGES[1])):
-        r.run_until(0.5)
-    np.testing.assert_array_equal(np.asarray(r.state.vs), before)
+def test_raise_fault_reads_every_device_word_and_names_the_first_guard():
+    """`engine.raise_fault` on the per-device words of a sharded call: nothing for zeros, else the first set
+    guard's one-line message (the Runner's use, a wrapped counter with the state not kept, is
+    tests/test_dsmc_programme.py::test_a_wrapping_candidate_counter_is_an_error_not_a_repeated_stream)."""
     engine.raise_fault(np.zeros(2, np.int32))  # no fault: nothing raised
     with pytest.raises(EngineGuardError, match=re.escape(engine.GUARD_MESSAGES[4])):
         engine.raise_fault(np.array([0, 4], np.int32))
+    with pytest.raises(EngineGuardError, match=re.escape(engine.GUARD_MESSAGES[1])):
+        engine.raise_fault(np.array([5, 0], np.int32))  # two bits: the lowest, the counter wrap
 
 
 def test_the_command_line_stores_the_engine_programs_in_the_host_directory(tmp_path):
